@@ -1,0 +1,295 @@
+"""Scenario files: the TOML schema, loading and validation.
+
+A scenario describes one search problem up to its random draws (the seed picks the instance). Every key is
+checked; a wrong one stops with a `ScenarioError` that names the file, the key and what would be accepted.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+
+class ScenarioError(ValueError):
+    """Bad user input in a scenario (or on the command line that overrides it)."""
+
+    def __init__(self, file: str | Path | None, key: str | None, message: str):
+        self.file = str(file) if file is not None else None
+        self.key = key
+        self.message = message
+        where = self.file or "<scenario>"
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class LatLon(_Strict):
+    lat_deg: Annotated[float, Field(ge=-90, le=90)]
+    lon_deg: Annotated[float, Field(ge=-180, le=180)]
+
+
+class Takeoff(LatLon):
+    alt_m: Annotated[float, Field(ge=0)] = 0.0
+
+
+class Targets(_Strict):
+    """Missing objects. Either `distance_m` (positions drawn per instance) or explicit `positions`."""
+
+    count: int | tuple[int, int] = 1
+    distance_m: Annotated[float, Field(gt=0, le=120_000)] | None = None
+    positions: list[LatLon] | None = None
+    object_type: Annotated[int, Field(ge=1)] = 26
+    spread_m: Annotated[float, Field(ge=0, le=50_000)] = 600.0
+    particles: Annotated[int, Field(ge=1, le=200_000)] = 10_000
+    lead_time_s: Annotated[float, Field(ge=0, le=48 * 3600)] = 0.0
+
+    @field_validator("count")
+    @classmethod
+    def _count(cls, v):
+        lo, hi = (v, v) if isinstance(v, int) else v
+        if not (1 <= lo <= hi <= 8):
+            raise ValueError("must be a count 1..8 or a range [min, max] with 1 <= min <= max <= 8")
+        return v
+
+    @model_validator(mode="after")
+    def _placement(self):
+        if (self.distance_m is None) == (self.positions is None):
+            raise ValueError("give exactly one of 'distance_m' (drawn per instance) or 'positions'")
+        if self.positions is not None:
+            if not self.positions:
+                raise ValueError("'positions' must list at least one position")
+        return self
+
+    def count_range(self) -> tuple[int, int]:
+        if self.positions is not None:
+            return len(self.positions), len(self.positions)
+        return (self.count, self.count) if isinstance(self.count, int) else tuple(self.count)
+
+
+class ConstantForcing(_Strict):
+    current_east_mps: Annotated[float, Field(ge=-5, le=5)] = 0.0
+    current_north_mps: Annotated[float, Field(ge=-5, le=5)] = 0.0
+    wind_speed_mps: Annotated[float, Field(ge=0, le=60)] = 0.0
+    wind_from_deg: Annotated[float, Field(ge=0, le=360)] = 0.0
+
+
+class SyntheticForcing(_Strict):
+    """German-Bight-like defaults: M2 rotary tide, weak residual drift, slowly changing wind.
+
+    Near-shore German Bight tidal currents reach 0.5-1 m/s at springs (BSH tidal atlas); the residual
+    circulation is a few cm/s towards the north-east.
+    """
+
+    tide_major_mps: Annotated[float, Field(ge=0, le=3)] = 0.55
+    tide_minor_mps: Annotated[float, Field(ge=0, le=3)] = 0.20
+    tide_major_axis_deg: Annotated[float, Field(ge=0, le=360)] = 75.0
+    tide_phase_deg: float = 0.0
+    residual_east_mps: Annotated[float, Field(ge=-2, le=2)] = 0.04
+    residual_north_mps: Annotated[float, Field(ge=-2, le=2)] = 0.03
+    wind_speed_mps: Annotated[float, Field(ge=0, le=40)] = 7.0
+    wind_speed_swing_mps: Annotated[float, Field(ge=0, le=20)] = 2.0
+    wind_from_deg: Annotated[float, Field(ge=0, le=360)] = 240.0
+    wind_veer_deg: Annotated[float, Field(ge=0, le=180)] = 30.0
+    wind_period_h: Annotated[float, Field(gt=0, le=240)] = 18.0
+
+    @model_validator(mode="after")
+    def _ellipse(self):
+        if self.tide_minor_mps > self.tide_major_mps:
+            raise ValueError("'tide_minor_mps' must not exceed 'tide_major_mps'")
+        return self
+
+
+class Forcing(_Strict):
+    """Where currents and wind come from. `file` takes CF-netCDF `files` read by OpenDrift."""
+
+    current: Literal["synthetic", "constant", "file"] = "synthetic"
+    wind: Literal["synthetic", "constant", "file"] = "synthetic"
+    files: list[str] = []
+    constant: ConstantForcing = ConstantForcing()
+    synthetic: SyntheticForcing = SyntheticForcing()
+
+    @model_validator(mode="after")
+    def _files(self):
+        if "file" in (self.current, self.wind) and not self.files:
+            raise ValueError("'current' or 'wind' is \"file\" but 'files' lists no CF-netCDF file")
+        return self
+
+
+class Drift(_Strict):
+    """OpenDrift settings. The time step is a speed/accuracy trade measured in benchmarks/bench_drift.py."""
+
+    time_step_s: Annotated[float, Field(ge=10, le=3600)] = 900.0
+    output_step_s: Annotated[float, Field(ge=10, le=3600)] = 900.0
+    scheme: Literal["euler", "runge-kutta", "runge-kutta4"] = "runge-kutta"
+    margin_s: Annotated[float, Field(ge=0, le=48 * 3600)] = 1800.0
+
+    @model_validator(mode="after")
+    def _ratio(self):
+        ratio = self.output_step_s / self.time_step_s
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError("'output_step_s' must be a whole multiple of 'time_step_s'")
+        return self
+
+
+class Uav(_Strict):
+    airspeed_mps: Annotated[float, Field(ge=5, le=60)] = 18.0
+    altitude_m: Annotated[float, Field(ge=10, le=3000)] = 100.0
+    endurance_s: Annotated[float, Field(gt=0, le=24 * 3600)] = 7200.0
+    camera_fov_deg: Annotated[float, Field(gt=1, lt=170)] = 53.13
+
+
+class Detection(_Strict):
+    model: Literal["cookie-cutter"] = "cookie-cutter"
+    miss_probability: Annotated[float, Field(ge=0, le=1)] = 0.0
+
+    @property
+    def pod(self) -> float:
+        return 1.0 - self.miss_probability
+
+
+class Search(_Strict):
+    planner: str = "spiral"
+    flight: Literal["grid"] = "grid"
+    cell_m: Annotated[float, Field(ge=5, le=2000)] = 100.0
+    grid_size_m: Annotated[float, Field(ge=1000, le=1_000_000)] = 250_000.0
+    connectivity: Literal[4, 8] = 8
+    options: dict[str, Any] = {}
+    detection: Detection = Detection()
+
+
+class Scenario(_Strict):
+    name: str = "scenario"
+    start_time: datetime = datetime(2024, 6, 1, 6, 0, tzinfo=timezone.utc)
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    takeoff: Takeoff
+    targets: Targets
+    forcing: Forcing = Forcing()
+    drift: Drift = Drift()
+    uav: Uav = Uav()
+    search: Search = Search()
+    # The file this came from; relative forcing paths resolve against its folder.
+    source: str | None = Field(default=None, exclude=True)
+
+    @field_validator("start_time")
+    @classmethod
+    def _utc(cls, v: datetime):
+        return v.replace(tzinfo=timezone.utc) if v.tzinfo is None else v.astimezone(timezone.utc)
+
+    @property
+    def footprint_m(self) -> float:
+        """Side of the square footprint: the camera's field of view from the search altitude."""
+        import math
+
+        return 2.0 * self.uav.altitude_m * math.tan(math.radians(self.uav.camera_fov_deg) / 2.0)
+
+    def forcing_files(self) -> list[Path]:
+        base = Path(self.source).parent if self.source else Path.cwd()
+        return [(base / f) if not Path(f).is_absolute() else Path(f) for f in self.forcing.files]
+
+    def with_overrides(self, **section_values: dict[str, Any]) -> "Scenario":
+        """A copy with some keys replaced, validated like the file (e.g. search={"planner": "bnb15"})."""
+        data = self.model_dump(mode="python", exclude_none=False)
+        for section, values in section_values.items():
+            if isinstance(values, dict):
+                data[section] = {**data[section], **values}
+            else:
+                data[section] = values
+        return validate(data, self.source)
+
+
+# --------------------------------------------------------------------------------------------------
+# Loading and error messages
+
+
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    """The schema class of the table at `loc` (to list its allowed keys)."""
+    model: Any = Scenario
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        fld = getattr(model, "model_fields", {}).get(part)
+        if fld is None:
+            return None
+        ann = fld.annotation
+        candidates = [ann, *getattr(ann, "__args__", ())]
+        for c in candidates:
+            for cc in (c, *getattr(c, "__args__", ())):
+                if isinstance(cc, type) and issubclass(cc, BaseModel):
+                    model = cc
+                    break
+            else:
+                continue
+            break
+        else:
+            return None
+    return model
+
+
+def _describe(err: dict) -> tuple[str, str]:
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith(("function-", "tuple["))))
+    loc = tuple(p for p in loc if p not in ("int", "tuple[int,int]", "list[LatLon]", "float", "none"))
+    key = ".".join(str(p) for p in loc) or "<top level>"
+    typ = err["type"]
+    if typ == "extra_forbidden":
+        parent = _model_at(loc[:-1])
+        allowed = sorted(parent.model_fields) if parent else []
+        allowed = [a for a in allowed if a != "source"]
+        close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        return key, f"unknown key{hint}; allowed keys here: {', '.join(allowed)}"
+    if typ == "missing":
+        return key, "required key is missing"
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    return key, msg
+
+
+def validate(data: dict, source: str | Path | None = None) -> Scenario:
+    """Validate a scenario mapping; raise one ScenarioError naming file and key."""
+    try:
+        scenario = Scenario.model_validate({**data, "source": str(source) if source else None})
+    except ValidationError as exc:
+        errors = exc.errors()
+        # Report the most specific error first: unknown keys, then missing, then values.
+        order = {"extra_forbidden": 0, "missing": 1}
+        errors.sort(key=lambda e: order.get(e["type"], 2))
+        key, message = _describe(errors[0])
+        raise ScenarioError(source, key, message) from None
+    _check_planner(scenario, source)
+    return scenario
+
+
+def _check_planner(scenario: Scenario, source) -> None:
+    import planners
+
+    try:
+        planners.make(scenario.search.planner, scenario.search.options)
+    except planners.UnknownPlanner as exc:
+        raise ScenarioError(source, "search.planner", str(exc)) from None
+    except planners.PlannerOptionError as exc:
+        raise ScenarioError(source, f"search.options.{exc.key}", exc.message) from None
+
+
+def load(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; a name without a suffix picks a shipped scenario."""
+    from cosim.resources import scenario_path
+
+    p = scenario_path(path)
+    if not p.is_file():
+        raise ScenarioError(p, None, "scenario file not found")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(p, None, f"not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(p, None, f"cannot read: {exc}") from None
+    data.setdefault("name", p.stem)
+    return validate(data, p)
