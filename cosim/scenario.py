@@ -160,8 +160,18 @@ class Search(_Strict):
     cell_m: Annotated[float, Field(ge=5, le=2000)] = 100.0
     grid_size_m: Annotated[float, Field(ge=1000, le=1_000_000)] = 250_000.0
     connectivity: Literal[4, 8] = 8
-    options: dict[str, Any] = {}
+    # Options per planner name, e.g. [search.options.bnb] node_cap = 100000; a preset (bnb15) takes its
+    # base's table (bnb) first, then its own.
+    options: dict[str, dict[str, Any]] = {}
     detection: Detection = Detection()
+
+    def planner_options(self, name: str) -> dict[str, Any]:
+        import planners
+
+        base = planners.base_of(name)
+        merged = dict(self.options.get(base, {})) if base != name else {}
+        merged.update(self.options.get(name, {}))
+        return merged
 
 
 class Scenario(_Strict):
@@ -270,12 +280,15 @@ def validate(data: dict, source: str | Path | None = None) -> Scenario:
 def _check_planner(scenario: Scenario, source) -> None:
     import planners
 
-    try:
-        planners.make(scenario.search.planner, scenario.search.options)
-    except planners.UnknownPlanner as exc:
-        raise ScenarioError(source, "search.planner", str(exc)) from None
-    except planners.PlannerOptionError as exc:
-        raise ScenarioError(source, f"search.options.{exc.key}", exc.message) from None
+    search = scenario.search
+    for name in [search.planner, *[n for n in search.options if n != search.planner]]:
+        key = "search.planner" if name == search.planner else f"search.options.{name}"
+        try:
+            planners.make(name, search.planner_options(name))
+        except planners.UnknownPlanner as exc:
+            raise ScenarioError(source, key, str(exc)) from None
+        except planners.PlannerOptionError as exc:
+            raise ScenarioError(source, f"search.options.{name}.{exc.key}", exc.message) from None
 
 
 def load(path: str | Path) -> Scenario:

@@ -1,0 +1,172 @@
+"""The `cosim` command: run, campaign, demo.
+
+Bad input (scenario keys, files, planner names, arguments) stops with one message naming the file, the
+key and what is accepted, exit code 2, and nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cosim.scenario import ScenarioError
+
+
+class UsageError(Exception):
+    pass
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cosim", description="Plan and rehearse UAV searches at sea.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="fly one scenario instance with one planner")
+    r.add_argument("scenario", help="scenario TOML file, or the name of a shipped one (demo, paper-20km, ...)")
+    r.add_argument("--planner", help="planner name (default: the scenario's search.planner)")
+    r.add_argument("--flight", help="flight model (default: the scenario's search.flight)")
+    r.add_argument("--seed", type=int, help="instance seed (default: the scenario's seed)")
+    r.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<seed>-<planner>/)")
+    r.add_argument("--no-map", action="store_true", help="skip map.png")
+
+    c = sub.add_parser("campaign", help="many seeded instances x planners on the same clouds: the paper's table")
+    c.add_argument("scenario")
+    c.add_argument("--runs", type=int, required=True, help="number of seeded instances")
+    c.add_argument("--planners", default="spiral,boustrophedon,bnb15,bnb35,bnb50",
+                   help="comma-separated planner names (default: the paper's five)")
+    c.add_argument("--seed", type=int, default=0, help="first instance seed (instances use seed, seed+1, ...)")
+    c.add_argument("--flight", default="grid")
+    c.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    c.add_argument("--out", type=Path, help="also write runs.jsonl and table.txt into this folder")
+    c.add_argument("--no-progress", action="store_true")
+
+    d = sub.add_parser("demo", help="run scenarios/demo.toml and say where the results are")
+    d.add_argument("--out", type=Path, help="output folder (default runs/demo-<seed>-<planner>/)")
+    return p
+
+
+def _load(path: str):
+    from cosim import scenario
+
+    return scenario.load(path)
+
+
+def _check_planners(names: list[str], scenario) -> None:
+    import planners
+
+    for name in names:
+        try:
+            planners.make(name, scenario.search.planner_options(name))
+        except planners.UnknownPlanner as exc:
+            raise UsageError(f"--planner(s): {exc}") from None
+        except planners.PlannerOptionError as exc:
+            raise ScenarioError(scenario.source, f"search.options.{name}.{exc.key}", exc.message) from None
+
+
+def _check_flight(flight: str) -> None:
+    if flight != "grid":
+        raise UsageError(f"--flight: unknown flight model '{flight}'; available: grid")
+
+
+def cmd_run(args) -> int:
+    from cosim import loop
+    from cosim.report import default_run_dir, write_run
+
+    sc = _load(args.scenario)
+    planner = args.planner or sc.search.planner
+    flight = args.flight or sc.search.flight
+    _check_planners([planner], sc)
+    _check_flight(flight)
+    if args.seed is not None and args.seed < 0:
+        raise UsageError("--seed: must be a non-negative integer")
+    result = loop.run(sc, planner=planner, flight=flight, seed=args.seed)
+    out = args.out or default_run_dir(sc.name, result.instance.seed, planner, flight)
+    write_run(result, out, with_map=not getattr(args, "no_map", False))
+    s = result.summary()
+    _print_run(s, out)
+    return 0
+
+
+def _print_run(s: dict, out: Path) -> None:
+    ttf = s["time_to_first_find_s"]
+    print(f"{s['scenario']} seed {s['seed']} planner {s['planner']} ({s['flight']}): "
+          f"found {s['found']}/{s['targets']} (success rate {s['success_rate']:.2f}), "
+          f"first find {'-' if ttf is None else f'{ttf / 60:.1f} min'}, first target "
+          f"{'found' if s['first_target_found'] else 'not found'}; ended: {s['end_reason']} at "
+          f"{s['sim_time_s'] / 60:.1f} min")
+    print(f"  belief POS {s['belief_pos']:.3f}  search-theory bound {s['search_bound']:.3f} "
+          f"(cookie-cutter, sigma = seed spread {s['settings']['seed_spread_m']:.0f} m, time on scene "
+          f"{', '.join(f'{t / 60:.1f}' for t in s['time_on_scene_s'])} min)")
+    print(f"  wall {s['wall_time_s']:.2f} s (drift {s['drift_wall_s']:.2f} s, planner {s['planner_wall_s']:.2f} s)")
+    print(f"  results in {out}/ (summary.json, track.csv, map.png)")
+
+
+def cmd_campaign(args) -> int:
+    from cosim import campaign
+
+    sc = _load(args.scenario)
+    if args.runs < 1:
+        raise UsageError("--runs: must be at least 1")
+    names = [n.strip() for n in args.planners.split(",") if n.strip()]
+    if not names:
+        raise UsageError("--planners: give at least one planner name")
+    _check_planners(names, sc)
+    _check_flight(args.flight)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers: must be at least 1")
+    t0 = time.perf_counter()
+    rows = campaign.run_campaign(sc, args.runs, names, seed=args.seed, workers=args.workers, flight=args.flight,
+                                 progress=not args.no_progress)
+    text = campaign.table_text(sc, rows, args.runs, args.seed)
+    print(text)
+    print(f"({len(rows)} runs in {time.perf_counter() - t0:.1f} s wall)")
+    for r in rows:
+        if r["status"] != "ok":
+            print(f"failed: seed {r['seed']} {r['planner']}: {r['reason']}", file=sys.stderr)
+    if args.out:
+        _write_campaign(args.out, rows, text)
+        print(f"runs and table in {args.out}/")
+    return 0
+
+
+def _write_campaign(out: Path, rows: list[dict], text: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for name, content in (("runs.jsonl", "".join(json.dumps(r) + "\n" for r in rows)), ("table.txt", text + "\n")):
+        fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{name}.")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(content)
+        os.replace(tmp, out / name)
+
+
+def cmd_demo(args) -> int:
+    from cosim.resources import data_dir
+
+    args.scenario = str(data_dir("scenarios") / "demo.toml")
+    args.planner = args.flight = args.seed = None
+    args.no_map = False
+    print("cosim demo: drifting the demo scenario with OpenDrift and searching it (first start loads "
+          "OpenDrift and its landmask, about 20 s)...")
+    return cmd_run(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": cmd_run, "campaign": cmd_campaign, "demo": cmd_demo}[args.command](args)
+    except ScenarioError as exc:
+        print(f"cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except UsageError as exc:
+        print(f"cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

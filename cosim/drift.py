@@ -1,0 +1,331 @@
+"""OpenDrift Leeway runs: belief particles and one truth element per target, positions at any time.
+
+One Leeway run per scenario instance drifts, for every target, `particles` belief elements plus one extra
+element that is the hidden truth (a twin experiment: the truth is drawn from the same seeding distribution
+and gets its own leeway coefficients and jibes). Outputs are kept in the local metre frame and linearly
+interpolated in time between outputs. Results are cached in memory and on disk per instance, so every
+planner and flight model of a campaign sees exactly the same cloud.
+
+OpenDrift draws its random numbers from numpy's global generator; we seed it from the instance's drift
+stream (an integer taken from the passed-in Generator) and restore the global state afterwards, so the
+drift is a deterministic function of the scenario and seed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass
+from datetime import timedelta
+from pathlib import Path
+
+import numpy as np
+
+from cosim import __version__
+from cosim.geo import LocalFrame, destination
+from cosim.scenario import Scenario, ScenarioError
+
+# Bump when the stored drift layout or its meaning changes, so stale caches are not reused.
+_CACHE_LAYOUT = 1
+
+
+# --------------------------------------------------------------------------------------------------
+# Landmask: one per process (OpenDrift keeps its roaring-landmask in a module global; building it takes
+# several seconds, so every check here goes through the same object).
+
+
+def landmask():
+    from opendrift.readers.reader_global_landmask import get_mask
+
+    return get_mask()
+
+
+def on_land(lat_deg, lon_deg) -> np.ndarray:
+    lat = np.atleast_1d(np.asarray(lat_deg, dtype=float))
+    lon = np.atleast_1d(np.asarray(lon_deg, dtype=float))
+    return np.asarray(landmask().contains_many(lon, lat), dtype=bool)
+
+
+# --------------------------------------------------------------------------------------------------
+# Scenario instances
+
+
+STREAMS = ("targets", "drift", "sensor", "turbulence", "estimator")
+
+
+def stream(seed: int, name: str) -> np.random.Generator:
+    """Independent generator for one concern (drift, sensor, ...) of one instance seed."""
+    return np.random.default_rng(np.random.SeedSequence([seed, STREAMS.index(name)]))
+
+
+@dataclass(frozen=True)
+class Instance:
+    """A scenario with its random draws made: how many targets, and where they were reported."""
+
+    scenario: Scenario
+    seed: int
+    targets_latlon: tuple[tuple[float, float], ...]
+
+    @property
+    def frame(self) -> LocalFrame:
+        return LocalFrame(self.scenario.takeoff.lat_deg, self.scenario.takeoff.lon_deg)
+
+    @property
+    def n_targets(self) -> int:
+        return len(self.targets_latlon)
+
+    @property
+    def duration_s(self) -> float:
+        """Simulated time the drift must cover after takeoff."""
+        return self.scenario.uav.endurance_s + self.scenario.drift.margin_s
+
+
+def make_instance(scenario: Scenario, seed: int | None = None) -> Instance:
+    """Draw the instance of `scenario` for `seed` (default: the scenario's own seed)."""
+    seed = scenario.seed if seed is None else int(seed)
+    t = scenario.targets
+    src = scenario.source
+    if t.positions is not None:
+        lats = [p.lat_deg for p in t.positions]
+        lons = [p.lon_deg for p in t.positions]
+        land = on_land(lats, lons)
+        for k, is_land in enumerate(land):
+            if is_land:
+                raise ScenarioError(src, f"targets.positions[{k}]",
+                                    f"({lats[k]:.5f} N, {lons[k]:.5f} E) is on land; targets must be at sea")
+        positions = tuple(zip(lats, lons))
+    else:
+        rng = stream(seed, "targets")
+        lo, hi = t.count_range()
+        count = int(rng.integers(lo, hi + 1))
+        positions = []
+        for _ in range(count):
+            for _attempt in range(2000):
+                bearing = float(rng.uniform(0.0, 360.0))
+                lat, lon = destination(scenario.takeoff.lat_deg, scenario.takeoff.lon_deg, bearing, t.distance_m)
+                if not on_land(lat, lon)[0]:
+                    positions.append((lat, lon))
+                    break
+            else:
+                raise ScenarioError(src, "targets.distance_m",
+                                    f"no position at sea found {t.distance_m:.0f} m from the takeoff; "
+                                    "choose another distance or give explicit 'positions'")
+        positions = tuple(positions)
+    half = scenario.search.grid_size_m / 2.0
+    frame = LocalFrame(scenario.takeoff.lat_deg, scenario.takeoff.lon_deg)
+    for k, (lat, lon) in enumerate(positions):
+        e, n = frame.to_local(lat, lon)
+        if max(abs(float(e)), abs(float(n))) > half:
+            raise ScenarioError(src, "targets", f"target {k} at ({lat:.5f}, {lon:.5f}) lies outside the "
+                                f"{scenario.search.grid_size_m / 1000:.0f} km search grid (search.grid_size_m)")
+    return Instance(scenario, seed, positions)
+
+
+# --------------------------------------------------------------------------------------------------
+# Drift results
+
+
+@dataclass
+class DriftResult:
+    """Particle positions in the local frame at the output times; linear interpolation in between.
+
+    times_s: output times in seconds from takeoff (the first may be negative: the report lead time).
+    east_m / north_m: per target, arrays [time, particle] of the belief particles.
+    truth_east_m / truth_north_m: per target, arrays [time] of the truth element.
+    """
+
+    times_s: np.ndarray
+    east_m: list[np.ndarray]
+    north_m: list[np.ndarray]
+    truth_east_m: list[np.ndarray]
+    truth_north_m: list[np.ndarray]
+    wall_time_s: float = 0.0
+
+    @property
+    def n_targets(self) -> int:
+        return len(self.east_m)
+
+    def _bracket(self, t_s: float) -> tuple[int, float]:
+        t = self.times_s
+        if t_s <= t[0]:
+            return 0, 0.0
+        if t_s >= t[-1]:
+            return len(t) - 2, 1.0
+        i = int(np.searchsorted(t, t_s, side="right")) - 1
+        return i, float((t_s - t[i]) / (t[i + 1] - t[i]))
+
+    def positions(self, k: int, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(east_m, north_m) of target k's belief particles at time t_s (clamped to the drift span)."""
+        i, a = self._bracket(t_s)
+        e, n = self.east_m[k], self.north_m[k]
+        if a == 0.0:
+            return e[i].astype(float), n[i].astype(float)
+        return e[i] + a * (e[i + 1] - e[i]), n[i] + a * (n[i + 1] - n[i])
+
+    def truth(self, k: int, t_s: float) -> tuple[float, float]:
+        i, a = self._bracket(t_s)
+        e, n = self.truth_east_m[k], self.truth_north_m[k]
+        return float(e[i] + a * (e[i + 1] - e[i])), float(n[i] + a * (n[i + 1] - n[i]))
+
+    def save(self, path: Path) -> None:
+        arrays = {"times_s": self.times_s, "wall_time_s": np.array(self.wall_time_s)}
+        for k in range(self.n_targets):
+            arrays[f"east_{k}"] = self.east_m[k]
+            arrays[f"north_{k}"] = self.north_m[k]
+            arrays[f"truth_east_{k}"] = self.truth_east_m[k]
+            arrays[f"truth_north_{k}"] = self.truth_north_m[k]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
+        os.close(fd)
+        try:
+            np.savez(tmp, **arrays)
+            os.replace(tmp, path)  # atomic: a reader never sees half a file
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+    @classmethod
+    def load(cls, path: Path) -> "DriftResult":
+        with np.load(path) as z:
+            n = sum(1 for key in z.files if key.startswith("east_"))
+            return cls(
+                times_s=z["times_s"],
+                east_m=[z[f"east_{k}"] for k in range(n)],
+                north_m=[z[f"north_{k}"] for k in range(n)],
+                truth_east_m=[z[f"truth_east_{k}"] for k in range(n)],
+                truth_north_m=[z[f"truth_north_{k}"] for k in range(n)],
+                wall_time_s=float(z["wall_time_s"]),
+            )
+
+
+def _forward_fill(a: np.ndarray) -> np.ndarray:
+    """[particle, time] with NaN after deactivation (stranding) -> last valid value carried on."""
+    a = a.copy()
+    for j in range(1, a.shape[1]):
+        bad = np.isnan(a[:, j])
+        a[bad, j] = a[bad, j - 1]
+    return a
+
+
+def run_leeway(instance: Instance, time_step_s: float | None = None, output_step_s: float | None = None,
+               scheme: str | None = None, forcing=None) -> DriftResult:
+    """Run OpenDrift Leeway for the instance (no cache). Step settings default to the scenario's."""
+    import time as _time
+
+    from cosim import forcing as _forcing
+
+    sc = instance.scenario
+    d = sc.drift
+    time_step_s = d.time_step_s if time_step_s is None else time_step_s
+    output_step_s = d.output_step_s if output_step_s is None else output_step_s
+    scheme = d.scheme if scheme is None else scheme
+    t0 = _time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from opendrift.models.leeway import Leeway
+
+    source = forcing or _forcing.build(sc)
+    rng = stream(instance.seed, "drift")
+    od_seed = int(rng.integers(0, 2**31 - 1))
+    saved_state = np.random.get_state()
+    try:
+        model = Leeway(loglevel=logging.CRITICAL + 10, seed=od_seed)
+        for reader in source.opendrift_readers():
+            model.add_reader(reader)
+        model.set_config("drift:advection_scheme", scheme)
+        seed_time = sc.start_time - timedelta(seconds=sc.targets.lead_time_s)
+        n = sc.targets.particles
+        for lat, lon in instance.targets_latlon:
+            model.seed_elements(lon=lon, lat=lat, radius=sc.targets.spread_m, radius_type="gaussian",
+                                number=n + 1, time=seed_time, object_type=sc.targets.object_type)
+        duration = timedelta(seconds=sc.targets.lead_time_s + instance.duration_s)
+        steps_out = int(np.ceil(duration.total_seconds() / output_step_s))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model.run(duration=timedelta(seconds=steps_out * output_step_s),
+                      time_step=timedelta(seconds=time_step_s),
+                      time_step_output=timedelta(seconds=output_step_s))
+    finally:
+        np.random.set_state(saved_state)
+
+    res = model.result
+    lon = _forward_fill(np.asarray(res["lon"].values, dtype=float))
+    lat = _forward_fill(np.asarray(res["lat"].values, dtype=float))
+    times = np.asarray(res["time"].values)
+    t_s = (times - np.datetime64(sc.start_time.replace(tzinfo=None))).astype("timedelta64[ms]").astype(float) / 1e3
+    east, north = instance.frame.to_local(lat, lon)
+    east, north = np.asarray(east), np.asarray(north)
+    out = DriftResult(times_s=t_s, east_m=[], north_m=[], truth_east_m=[], truth_north_m=[])
+    for k in range(instance.n_targets):
+        sl = slice(k * (n + 1), (k + 1) * (n + 1))
+        e, nn = east[sl].T, north[sl].T  # [time, particle]
+        out.east_m.append(np.ascontiguousarray(e[:, :n], dtype=np.float32))
+        out.north_m.append(np.ascontiguousarray(nn[:, :n], dtype=np.float32))
+        out.truth_east_m.append(e[:, n].astype(float))
+        out.truth_north_m.append(nn[:, n].astype(float))
+    out.wall_time_s = _time.perf_counter() - t0
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Cache
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("COSIM_CACHE_DIR", Path.home() / ".cache" / "cosim")) / "drift"
+
+
+def cache_key(instance: Instance) -> str:
+    sc = instance.scenario
+    files = []
+    for f in sc.forcing_files():
+        st = f.stat() if f.exists() else None
+        files.append([str(f.resolve()), st.st_size if st else None, st.st_mtime_ns if st else None])
+    payload = {
+        "layout": _CACHE_LAYOUT,
+        "version": __version__,
+        "seed": instance.seed,
+        "targets_latlon": instance.targets_latlon,
+        "start_time": sc.start_time.isoformat(),
+        "takeoff": sc.takeoff.model_dump(),
+        "targets": sc.targets.model_dump(mode="json"),
+        "forcing": sc.forcing.model_dump(mode="json"),
+        "files": files,
+        "drift": sc.drift.model_dump(mode="json"),
+        "duration_s": instance.duration_s,
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+_MEMORY: dict[str, DriftResult] = {}
+_MEMORY_MAX = 4
+
+
+def drift(instance: Instance, use_cache: bool = True) -> DriftResult:
+    """The instance's drift, from memory, the disk cache, or a fresh OpenDrift run (then cached)."""
+    key = cache_key(instance)
+    if use_cache and key in _MEMORY:
+        return _MEMORY[key]
+    path = cache_dir() / f"{key}.npz"
+    result = None
+    if use_cache and path.is_file():
+        try:
+            result = DriftResult.load(path)
+        except Exception:  # a damaged cache file is rebuilt, never trusted
+            result = None
+    if result is None:
+        result = run_leeway(instance)
+        if use_cache:
+            try:
+                result.save(path)
+            except OSError:
+                pass  # a read-only cache folder only costs speed
+    if use_cache:
+        if len(_MEMORY) >= _MEMORY_MAX:
+            _MEMORY.pop(next(iter(_MEMORY)))
+        _MEMORY[key] = result
+    return result

@@ -1,0 +1,53 @@
+"""Flight models behind one interface.
+
+A flight model is given waypoints (`set_waypoints`) and advanced one sensor frame at a time (`step`),
+returning a `Frame`: the time, the pose and the footprint seen since the last frame. The loop does the
+sensing, the belief update and the replanning, so every flight model shares them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Frame:
+    t_s: float
+    east_m: float
+    north_m: float
+    alt_m: float
+    heading_rad: float
+    airspeed_mps: float
+    groundspeed_mps: float
+    footprint: object  # has contains(east, north) -> bool mask, area_m2
+    reached: int = 0  # waypoints reached during this frame
+
+
+class FlightModel(Protocol):
+    name: str
+
+    def set_waypoints(self, waypoints) -> None: ...
+
+    def step(self) -> Frame | None:
+        """Advance one frame; None when the waypoints are done (the loop then replans or stops)."""
+
+    @property
+    def time_left_s(self) -> float: ...
+
+    @property
+    def exhausted(self) -> bool:
+        """True when the endurance (or energy) limit ends the flight."""
+
+
+def make(name: str, **kwargs) -> FlightModel:
+    if name == "grid":
+        from cosim.flight.grid import GridFlight
+
+        return GridFlight(**kwargs)
+    raise ValueError(f"unknown flight model '{name}'; available: grid")
+
+
+__all__ = ["Frame", "FlightModel", "make", "np"]

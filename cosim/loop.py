@@ -1,0 +1,241 @@
+"""The lockstep co-simulation loop: plan, fly one frame, sense, update the belief, replan.
+
+Simulated time from the scenario start (takeoff) drives everything; nothing waits on the wall clock.
+The loop is the same for every flight model: the flight model yields frames (pose + footprint), the loop
+applies the negative information to each unfound target's particles inside the footprint, checks the
+hidden truth with the detection model, and asks the planner again on mission end, on a find, and on the
+planner's own schedule.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import planners
+from cosim import drift as _drift
+from cosim.belief import Belief
+from cosim.flight import Frame, make as make_flight
+from cosim.geo import CellGrid
+from cosim.metrics import RunMetrics, cookie_cutter_bound
+from cosim.scenario import Scenario, ScenarioError
+from cosim.sensor import Detector
+from planners.base import Limits, Plan, TargetView, VehicleState, View, Waypoint
+
+POS_CURVE_STEP_S = 60.0
+
+
+@dataclass
+class Find:
+    target: int
+    t_s: float
+    east_m: float
+    north_m: float
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    instance: _drift.Instance
+    drift: _drift.DriftResult
+    planner: str
+    flight: str
+    metrics: RunMetrics
+    track: dict[str, np.ndarray]  # t_s, east_m, north_m, alt_m, heading_rad, airspeed_mps, groundspeed_mps
+    finds: list[Find]
+    plans: int
+    end_reason: str
+    sim_time_s: float
+    wall_time_s: float
+    planner_wall_s: float
+    status: str = "ok"
+    labels: list[tuple[float, str]] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        sc = self.scenario
+        return {
+            "scenario": sc.name,
+            "seed": self.instance.seed,
+            "planner": self.planner,
+            "flight": self.flight,
+            **self.metrics.as_dict(),
+            "status": self.status,
+            "end_reason": self.end_reason,
+            "sim_time_s": round(self.sim_time_s, 3),
+            "wall_time_s": round(self.wall_time_s, 3),
+            "planner_wall_s": round(self.planner_wall_s, 4),
+            "drift_wall_s": round(self.drift.wall_time_s, 3),
+            "plans": self.plans,
+            "targets_reported_latlon": [list(p) for p in self.instance.targets_latlon],
+            "finds": [{"target": f.target, "t_s": round(f.t_s, 2),
+                       "lat_deg": float(self.instance.frame.to_latlon(f.east_m, f.north_m)[0]),
+                       "lon_deg": float(self.instance.frame.to_latlon(f.east_m, f.north_m)[1])}
+                      for f in self.finds],
+            "settings": {
+                "seed_spread_m": sc.targets.spread_m,
+                "particles": sc.targets.particles,
+                "object_type": sc.targets.object_type,
+                "airspeed_mps": sc.uav.airspeed_mps,
+                "altitude_m": sc.uav.altitude_m,
+                "endurance_s": sc.uav.endurance_s,
+                "footprint_m": self.footprint_m,
+                "miss_probability": sc.search.detection.miss_probability,
+                "cell_m": sc.search.cell_m,
+                "connectivity": sc.search.connectivity,
+                "planner_options": sc.search.planner_options(self.planner),
+            },
+        }
+
+    @property
+    def footprint_m(self) -> float:
+        return self.scenario.search.cell_m if self.flight == "grid" else self.scenario.footprint_m
+
+
+def _views(result: _drift.DriftResult, belief: Belief):
+    out = []
+    for k in belief.active():
+        w = belief.weights[k].view()
+        w.flags.writeable = False
+        out.append(TargetView(k, w, (lambda t, k=k: result.positions(k, t))))
+    return tuple(out)
+
+
+def run(scenario: Scenario, planner: str | None = None, flight: str | None = None, seed: int | None = None,
+        drift_result: _drift.DriftResult | None = None, instance: _drift.Instance | None = None) -> RunResult:
+    """Fly one scenario instance with one planner and flight model; the drift is cached per instance."""
+    wall0 = time.perf_counter()
+    planner = planner or scenario.search.planner
+    flight = flight or scenario.search.flight
+    if flight != "grid":
+        raise ScenarioError(scenario.source, "search.flight", f"unknown flight model '{flight}'; available: grid")
+    try:
+        plan_obj = planners.make(planner, scenario.search.planner_options(planner))
+    except planners.UnknownPlanner as exc:
+        raise ScenarioError(scenario.source, "search.planner", str(exc)) from None
+    except planners.PlannerOptionError as exc:
+        raise ScenarioError(scenario.source, f"search.options.{planner}.{exc.key}", exc.message) from None
+    instance = instance or _drift.make_instance(scenario, seed)
+    result = drift_result or _drift.drift(instance)
+
+    sc = scenario
+    grid = CellGrid(sc.search.cell_m, sc.search.grid_size_m / 2.0)
+    home = (0.0, 0.0)  # the takeoff is the frame origin
+    model = make_flight(flight, grid=grid, airspeed_mps=sc.uav.airspeed_mps, endurance_s=sc.uav.endurance_s,
+                        altitude_m=sc.uav.altitude_m, connectivity=sc.search.connectivity)
+    pod = sc.search.detection.pod
+    detector = Detector(pod, _drift.stream(instance.seed, "sensor"))
+    limits = Limits(airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m, footprint_m=grid.cell_m,
+                    turn_radius_m=0.0, grid=grid, connectivity=sc.search.connectivity, pod=pod)
+    n_targets = instance.n_targets
+    belief = Belief([sc.targets.particles] * n_targets)
+    finds: list[Find] = []
+    first_contact: list[float | None] = [None] * n_targets
+    search_end: list[float | None] = [None] * n_targets
+    track: list[tuple] = []
+    pos_curve: list[tuple[float, float]] = [(0.0, 0.0)]
+    planner_wall = 0.0
+    n_plans = 0
+    labels: list[tuple[float, str]] = []
+
+    def sense(frame: Frame) -> bool:
+        """Apply one frame to the belief and the truth; True if something was found."""
+        found_now = False
+        for k in belief.active():
+            e, n = result.positions(k, frame.t_s)
+            inside = frame.footprint.contains(e, n)
+            if first_contact[k] is None and inside.any():
+                first_contact[k] = frame.t_s
+            belief.observe(k, inside, pod)
+            te, tn = result.truth(k, frame.t_s)
+            if detector.detect(bool(frame.footprint.contains(te, tn))):
+                belief.retire(k)
+                search_end[k] = frame.t_s
+                finds.append(Find(k, frame.t_s, te, tn))
+                found_now = True
+        return found_now
+
+    def ask(frame: Frame) -> Plan:
+        nonlocal planner_wall, n_plans
+        vehicle = VehicleState(frame.east_m, frame.north_m, frame.alt_m, frame.heading_rad, frame.airspeed_mps,
+                               frame.groundspeed_mps, model.time_left_s)
+        view = View(frame.t_s, vehicle, home, limits, _views(result, belief), tuple(f.target for f in finds))
+        t0 = time.perf_counter()
+        p = plan_obj.plan(view)
+        planner_wall += time.perf_counter() - t0
+        n_plans += 1
+        if p.label:
+            labels.append((frame.t_s, p.label))
+        model.set_waypoints(p.waypoints)
+        return p
+
+    def record(frame: Frame) -> None:
+        track.append((frame.t_s, frame.east_m, frame.north_m, frame.alt_m, frame.heading_rad,
+                      frame.airspeed_mps, frame.groundspeed_mps))
+        if frame.t_s - pos_curve[-1][0] >= POS_CURVE_STEP_S:
+            pos_curve.append((frame.t_s, _pos(belief)))
+
+    frame = model.frame()
+    record(frame)
+    sense(frame)
+    plan = ask(frame)
+    plan_t = frame.t_s
+    end_reason = "endurance"
+    idle = 0
+    while True:
+        if not belief.active():
+            end_reason = "all targets found"
+            break
+        nxt = model.step()
+        if nxt is None:
+            if model.exhausted:
+                end_reason = "endurance"
+                break
+            if not plan.replan_on_complete:
+                end_reason = "mission complete"
+                break
+            idle += 1
+            if idle > 2:  # the planner keeps returning nothing left to fly
+                end_reason = "planner gave no more waypoints"
+                break
+            plan, plan_t = ask(frame), frame.t_s
+            continue
+        idle = 0
+        frame = nxt
+        record(frame)
+        found = sense(frame)
+        if not belief.active():
+            end_reason = "all targets found"
+            break
+        if (found and plan.replan_on_find) or (
+                plan.replan_after_s is not None and frame.t_s - plan_t >= plan.replan_after_s):
+            plan, plan_t = ask(frame), frame.t_s
+
+    t_end = frame.t_s
+    pos_curve.append((t_end, _pos(belief)))
+    sigma = sc.targets.spread_m
+    on_scene = []
+    bounds = []
+    for k in range(n_targets):
+        end = search_end[k] if search_end[k] is not None else t_end
+        t_scene = 0.0 if first_contact[k] is None else max(0.0, end - first_contact[k]) + grid.cell_m / sc.uav.airspeed_mps
+        on_scene.append(t_scene)
+        bounds.append(cookie_cutter_bound(grid.cell_m, sc.uav.airspeed_mps, t_scene, sigma))
+    found_flags = [bool(belief.found[k]) for k in range(n_targets)]
+    find_times = [None] * n_targets
+    for f in finds:
+        find_times[f.target] = f.t_s
+    metrics = RunMetrics(n_targets, found_flags, find_times, on_scene, bounds, pos_curve)
+    arr = np.array(track, dtype=float)
+    track_cols = dict(zip(("t_s", "east_m", "north_m", "alt_m", "heading_rad", "airspeed_mps", "groundspeed_mps"),
+                          arr.T))
+    return RunResult(sc, instance, result, planner, flight, metrics, track_cols, finds, n_plans, end_reason, t_end,
+                     time.perf_counter() - wall0, planner_wall, labels=labels)
+
+
+def _pos(belief: Belief) -> float:
+    """Probability of success so far by the belief: 1 - mean remaining mass (found targets count 1)."""
+    rem = [0.0 if belief.found[k] else belief.mass(k) for k in range(belief.n_targets)]
+    return 1.0 - float(np.mean(rem))

@@ -1,0 +1,59 @@
+"""Run outputs: the run folder (summary.json, track.csv, map.png), written all at once or not at all."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def default_run_dir(scenario_name: str, seed: int, planner: str, flight: str = "grid") -> Path:
+    suffix = "" if flight == "grid" else f"-{flight}"
+    return Path("runs") / f"{scenario_name}-{seed}-{planner}{suffix}"
+
+
+def write_track_csv(result, path: Path) -> None:
+    tr = result.track
+    lat, lon = result.instance.frame.to_latlon(tr["east_m"], tr["north_m"])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_s", "lat_deg", "lon_deg", "alt_m", "east_m", "north_m", "heading_deg", "airspeed_mps",
+                    "groundspeed_mps"])
+        for r in range(len(tr["t_s"])):
+            w.writerow([f"{tr['t_s'][r]:.3f}", f"{lat[r]:.7f}", f"{lon[r]:.7f}", f"{tr['alt_m'][r]:.2f}",
+                        f"{tr['east_m'][r]:.2f}", f"{tr['north_m'][r]:.2f}",
+                        f"{math.degrees(tr['heading_rad'][r]) % 360:.1f}", f"{tr['airspeed_mps'][r]:.3f}",
+                        f"{tr['groundspeed_mps'][r]:.3f}"])
+
+
+def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
+    """Write the run folder. Files go to a temporary sibling first and replace `out_dir` only when all
+    are written, so a failure leaves the earlier folder (if any) untouched and no half-written one."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        summary = result.summary()
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_track_csv(result, tmp / "track.csv")
+        if with_map:
+            from cosim.report.maps import plot_run
+
+            plot_run(result, tmp / "map.png")
+        old = None
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+            os.replace(out_dir, old)
+        os.replace(tmp, out_dir)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir
