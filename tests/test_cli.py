@@ -1,0 +1,136 @@
+"""The command line: outputs of a run, and one clear error (exit 2, nothing written) for every bad input."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cosim import cli
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+GOOD = """
+name = "cli-test"
+seed = 2
+[takeoff]
+lat_deg = 53.722827
+lon_deg = 7.192965
+[targets]
+count = 1
+distance_m = 3000
+spread_m = 300
+particles = 300
+[uav]
+endurance_s = 1200
+[search]
+planner = "spiral"
+"""
+
+
+def test_run_writes_summary_track_and_map(tmp_path, capsys):
+    sc = _write(tmp_path / "s.toml", GOOD)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(sc), "--out", str(out), "--planner", "bnb15"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("scenario", "seed", "planner", "flight", "targets", "found", "success_rate",
+                "time_to_first_find_s", "first_target_found", "search_bound", "status", "sim_time_s",
+                "wall_time_s"):
+        assert key in summary
+    assert summary["planner"] == "bnb15" and summary["flight"] == "grid" and summary["seed"] == 2
+    rows = list(csv.DictReader(open(out / "track.csv")))
+    assert {"t_s", "lat_deg", "lon_deg", "alt_m"} <= set(rows[0])
+    assert float(rows[-1]["t_s"]) == pytest.approx(summary["sim_time_s"], abs=1e-3)
+    assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "search-theory bound" in capsys.readouterr().out
+
+
+BAD = {
+    "unknown key": (GOOD.replace("spread_m", "spred_m"), "targets.spred_m", "spread_m"),
+    "unknown table": (GOOD + "\n[uavv]\nx = 1\n", "uavv", "allowed keys"),
+    "wrong type": (GOOD.replace("particles = 300", 'particles = "many"'), "targets.particles", "integer"),
+    "out of range": (GOOD.replace("endurance_s = 1200", "endurance_s = -5"), "uav.endurance_s", "greater than"),
+    "unknown planner": (GOOD.replace('planner = "spiral"', 'planner = "spirall"'), "search.planner", "bnb15"),
+    "bad planner option": (GOOD + "\n[search.options.bnb]\nnodecap = 5\n", "search.options.bnb.nodecap", "node_cap"),
+    "bad enum": (GOOD + '\n[forcing]\ncurrent = "tidal"\n', "forcing.current", "'synthetic'"),
+    "missing forcing file": (GOOD + '\n[forcing]\ncurrent = "file"\nfiles = ["nowhere.nc"]\n', "forcing.files",
+                             "nowhere.nc"),
+    "target on land": (GOOD.replace("distance_m = 3000", "positions = [{lat_deg = 53.70, lon_deg = 7.19}]"),
+                       "targets.positions[0]", "on land"),
+    "not toml": ("this is = = not toml", None, "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_gives_one_clear_error_and_no_output(case, tmp_path, capsys):
+    text, key, hint = BAD[case]
+    sc = _write(tmp_path / "bad.toml", text)
+    out = tmp_path / "out"
+    code = cli.main(["run", str(sc), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert str(sc) in err
+    if key:
+        assert key in err
+    assert hint in err
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]
+
+
+def test_unreadable_forcing_file(tmp_path, capsys):
+    garbage = _write(tmp_path / "garbage.nc", "not a netCDF file at all")
+    sc = _write(tmp_path / "s.toml", GOOD + '\n[forcing]\ncurrent = "file"\nfiles = ["garbage.nc"]\n')
+    assert cli.main(["run", str(sc), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "garbage.nc" in err and "forcing.files" in err
+    assert not (tmp_path / "out").exists() and garbage.exists()
+
+
+def test_bad_cli_arguments(tmp_path, capsys):
+    sc = _write(tmp_path / "s.toml", GOOD)
+    assert cli.main(["run", str(sc), "--planner", "nope"]) == 2
+    assert "known planners" in capsys.readouterr().err
+    assert cli.main(["run", str(sc), "--flight", "jet"]) == 2
+    assert "available: grid" in capsys.readouterr().err
+    assert cli.main(["campaign", str(sc), "--runs", "0"]) == 2
+    assert cli.main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_failed_run_keeps_the_earlier_results(tmp_path):
+    sc = _write(tmp_path / "s.toml", GOOD)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(sc), "--out", str(out), "--no-map"]) == 0
+    before = (out / "summary.json").read_text()
+    bad = _write(tmp_path / "bad.toml", GOOD.replace('planner = "spiral"', 'planner = "x"'))
+    assert cli.main(["run", str(bad), "--out", str(out)]) == 2
+    assert (out / "summary.json").read_text() == before
+
+
+def test_console_script_exit_code(tmp_path):
+    sc = _write(tmp_path / "bad.toml", GOOD.replace("spread_m", "spred_m"))
+    proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(sc)], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "targets.spred_m" in proc.stderr and not (tmp_path / "runs").exists()
+
+
+def test_campaign_prints_the_papers_table(tmp_path, capsys):
+    sc = _write(tmp_path / "s.toml", GOOD)
+    out = tmp_path / "camp"
+    assert cli.main(["campaign", str(sc), "--runs", "3", "--planners", "spiral,bnb15", "--workers", "1",
+                     "--no-progress", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "N = 3" in text and "seed spread 300 m" in text
+    assert "spiral" in text and "bnb15" in text
+    rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert len(rows) == 6 and {r["planner"] for r in rows} == {"spiral", "bnb15"}
+    # paired: both planners flew the same instances
+    assert sorted(r["seed"] for r in rows if r["planner"] == "spiral") == [0, 1, 2]

@@ -1,0 +1,76 @@
+"""End-to-end runs in the grid flight model: finds at the right time, the bound, determinism."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cosim import drift, loop
+from cosim.geo import CellGrid, LocalFrame
+from conftest import TAKEOFF, make_scenario
+
+CALM = {"current": "constant", "wind": "constant"}
+
+
+def _target_north(north_m: float, east_m: float = 0.0):
+    frame = LocalFrame(TAKEOFF["lat_deg"], TAKEOFF["lon_deg"])
+    lat, lon = frame.to_latlon(east_m, north_m)
+    return {"lat_deg": float(lat), "lon_deg": float(lon)}
+
+
+@pytest.mark.parametrize("planner", ["spiral", "boustrophedon", "bnb15"])
+def test_target_on_the_path_is_found_when_the_uav_gets_there(planner):
+    # Still water, no wind, no spread: target and particles stay in one cell 5.3 km north-east, so the
+    # planner flies straight there and the find happens on arrival: 8-connected, diagonal moves first.
+    pos = _target_north(4_250.0, 1_050.0)
+    sc = make_scenario(targets={"distance_m": None, "positions": [pos], "spread_m": 0.0, "particles": 50},
+                       forcing=CALM, search={"planner": planner})
+    res = loop.run(sc)
+    grid = CellGrid(sc.search.cell_m, sc.search.grid_size_m / 2)
+    frame = LocalFrame(TAKEOFF["lat_deg"], TAKEOFF["lon_deg"])
+    ti, tj = grid.index(*frame.to_local(pos["lat_deg"], pos["lon_deg"]))
+    si, sj = grid.index(0.0, 0.0)
+    di, dj = abs(int(ti - si)), abs(int(tj - sj))
+    expected_s = (min(di, dj) * math.sqrt(2) + abs(di - dj)) * sc.search.cell_m / sc.uav.airspeed_mps
+    assert res.metrics.found == [True]
+    assert res.finds[0].t_s == pytest.approx(expected_s, abs=1e-6)
+    assert res.end_reason == "all targets found"
+
+
+@pytest.mark.parametrize("planner", ["spiral", "boustrophedon", "bnb15"])
+def test_no_run_beats_the_search_theory_bound(planner):
+    sc = make_scenario(targets={"count": [1, 2], "distance_m": 3000, "spread_m": 400, "particles": 1500},
+                       search={"planner": planner})
+    for seed in range(3):
+        res = loop.run(sc, seed=seed)
+        m = res.metrics
+        # The belief's probability of success can never beat the cookie-cutter bound (small allowance
+        # for the finite particle sample and for searching along with the drift).
+        assert m.belief_pos <= m.search_bound + 0.03, (seed, m.belief_pos, m.search_bound)
+        # POS over time never decreases and stays in [0, 1]
+        pos = np.array([p for _, p in m.pos_curve])
+        assert np.all(np.diff(pos) >= -1e-12) and pos[0] >= 0 and pos[-1] <= 1
+
+
+def test_same_seed_same_summary():
+    sc = make_scenario(targets={"count": 2, "distance_m": 3000, "particles": 500},
+                       search={"planner": "bnb15", "detection": {"miss_probability": 0.3}})
+    a = loop.run(sc, seed=11).summary()
+    inst = drift.make_instance(sc, 11)
+    b = loop.run(sc, seed=11, drift_result=drift.run_leeway(inst)).summary()  # drift recomputed, not cached
+    for s in (a, b):
+        for key in ("wall_time_s", "planner_wall_s", "drift_wall_s"):
+            s.pop(key)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_run_stops_at_endurance_and_reports_time_on_scene():
+    sc = make_scenario(targets={"distance_m": 3000, "spread_m": 2000, "particles": 800},
+                       uav={"endurance_s": 900.0}, search={"planner": "spiral"})
+    res = loop.run(sc)
+    assert res.sim_time_s <= 900.0
+    if not all(res.metrics.found):
+        assert res.end_reason == "endurance"
+        assert res.sim_time_s > 900.0 - 100 / 18 * math.sqrt(2) - 1e-6
+    assert 0 < res.metrics.time_on_scene_s[0] <= res.sim_time_s
