@@ -46,20 +46,19 @@ def timed(**kw):
 
 
 print(f"one-off: OpenDrift Leeway import {t_import:.1f} s, landmask {t_mask:.1f} s (once per process)")
-ref, t_ref = timed(time_step_s=60.0, output_step_s=900.0, scheme="runge-kutta")
+ref, t_ref = timed(time_step_s=60.0, output_step_s=900.0)
 re, rn = final(ref)
-print(f"reference: 60 s steps, runge-kutta: {t_ref:.2f} s, {ref.times_s[-1] / 3600:.1f} h, "
+print(f"reference: 60 s steps (Leeway steps forward Euler): {t_ref:.2f} s, {ref.times_s[-1] / 3600:.1f} h, "
       f"{sum(e.shape[1] for e in ref.east_m)} particles")
-print(f"{'time step':>10} {'scheme':>13} {'wall s':>8} {'vs ref':>7} {'median m':>9} {'p95 m':>8} "
+print(f"{'time step':>10} {'wall s':>8} {'vs ref':>7} {'median m':>9} {'p95 m':>8} "
       f"{'centroid m':>11} {'spread ratio':>13}")
-default = (sc.drift.time_step_s, sc.drift.scheme)
-for dt, scheme in [(900.0, "runge-kutta"), (900.0, "euler"), (300.0, "runge-kutta"), (300.0, "euler")]:
-    res, wall = timed(time_step_s=dt, output_step_s=900.0, scheme=scheme)
+for dt in [900.0, 450.0, 300.0, 180.0]:
+    res, wall = timed(time_step_s=dt, output_step_s=900.0)
     e, n = final(res)
     d = np.hypot(e - re, n - rn)
     c = np.hypot(e.mean() - re.mean(), n.mean() - rn.mean())
     spread = np.sqrt(e.var() + n.var()) / np.sqrt(re.var() + rn.var())
-    mark = "  <- default" if (dt, scheme) == default else ""
-    print(f"{dt:>10.0f} {scheme:>13} {wall:>8.2f} {wall / t_ref:>7.2f} {np.median(d):>9.1f} "
+    mark = "  <- default" if dt == sc.drift.time_step_s else ""
+    print(f"{dt:>10.0f} {wall:>8.2f} {wall / t_ref:>7.2f} {np.median(d):>9.1f} "
           f"{np.percentile(d, 95):>8.1f} {c:>11.1f} {spread:>13.3f}{mark}")
 print("budget: the default must take at most 5 s on this machine (import and landmask aside)")

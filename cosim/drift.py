@@ -211,8 +211,29 @@ def _forward_fill(a: np.ndarray) -> np.ndarray:
     return a
 
 
+# How far the clouds may reach, for the forcing-coverage check: a few seed spreads plus a generous drift
+# speed (tide + leeway rarely exceed 1 m/s over hours) times the drift duration.
+_REACH_SPEED_MPS = 1.0
+
+
+def _check_coverage(instance: Instance, source) -> None:
+    from cosim import forcing as _forcing
+
+    sc = instance.scenario
+    if "file" not in (sc.forcing.current, sc.forcing.wind):
+        return
+    reach_m = 4 * sc.targets.spread_m + _REACH_SPEED_MPS * (sc.targets.lead_time_s + instance.duration_s)
+    lats, lons = [], []
+    for lat, lon in instance.targets_latlon:
+        for bearing in (0.0, 90.0, 180.0, 270.0):
+            la, lo = destination(lat, lon, bearing, reach_m)
+            lats.append(la)
+            lons.append(lo)
+    _forcing.check_scenario_coverage(source, sc, min(lats), max(lats), min(lons), max(lons))
+
+
 def run_leeway(instance: Instance, time_step_s: float | None = None, output_step_s: float | None = None,
-               scheme: str | None = None, forcing=None) -> DriftResult:
+               forcing=None) -> DriftResult:
     """Run OpenDrift Leeway for the instance (no cache). Step settings default to the scenario's."""
     import time as _time
 
@@ -222,13 +243,14 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
     d = sc.drift
     time_step_s = d.time_step_s if time_step_s is None else time_step_s
     output_step_s = d.output_step_s if output_step_s is None else output_step_s
-    scheme = d.scheme if scheme is None else scheme
     t0 = _time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         from opendrift.models.leeway import Leeway
 
     source = forcing or _forcing.build(sc)
+    if forcing is None:
+        _check_coverage(instance, source)
     rng = stream(instance.seed, "drift")
     od_seed = int(rng.integers(0, 2**31 - 1))
     saved_state = np.random.get_state()
@@ -236,8 +258,8 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
         model = Leeway(loglevel=logging.CRITICAL + 10, seed=od_seed)
         for reader in source.opendrift_readers():
             model.add_reader(reader)
-        model.set_config("drift:advection_scheme", scheme)
-        seed_time = sc.start_time - timedelta(seconds=sc.targets.lead_time_s)
+        # OpenDrift works in naive UTC datetimes.
+        seed_time = sc.start_time.replace(tzinfo=None) - timedelta(seconds=sc.targets.lead_time_s)
         n = sc.targets.particles
         for lat, lon in instance.targets_latlon:
             model.seed_elements(lon=lon, lat=lat, radius=sc.targets.spread_m, radius_type="gaussian",

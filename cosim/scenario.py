@@ -123,11 +123,14 @@ class Forcing(_Strict):
 
 
 class Drift(_Strict):
-    """OpenDrift settings. The time step is a speed/accuracy trade measured in benchmarks/bench_drift.py."""
+    """OpenDrift settings. The time step is a speed/accuracy trade measured in benchmarks/bench_drift.py.
+
+    (No advection-scheme key: OpenDrift 1.14's Leeway always steps forward Euler and ignores
+    drift:advection_scheme, so offering the choice would be a lie.)
+    """
 
     time_step_s: Annotated[float, Field(ge=10, le=3600)] = 900.0
     output_step_s: Annotated[float, Field(ge=10, le=3600)] = 900.0
-    scheme: Literal["euler", "runge-kutta", "runge-kutta4"] = "runge-kutta"
     margin_s: Annotated[float, Field(ge=0, le=48 * 3600)] = 1800.0
 
     @model_validator(mode="after")
