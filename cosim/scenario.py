@@ -129,7 +129,9 @@ class Drift(_Strict):
     drift:advection_scheme, so offering the choice would be a lie.)
     """
 
-    time_step_s: Annotated[float, Field(ge=10, le=3600)] = 900.0
+    # 300 s: 2 x 10,000 particles x 5 h in 2.9 s here, cloud centroid within 131 m of a 60 s reference
+    # after 5 h (900 s: 1.7 s but 450 m, Euler's phase lag on the rotary tide). benchmarks/bench_drift.py
+    time_step_s: Annotated[float, Field(ge=10, le=3600)] = 300.0
     output_step_s: Annotated[float, Field(ge=10, le=3600)] = 900.0
     margin_s: Annotated[float, Field(ge=0, le=48 * 3600)] = 1800.0
 
