@@ -58,7 +58,15 @@ def plot_run(result, path) -> None:
     ax.set_title(f"{result.scenario.name}, seed {result.instance.seed}, {result.planner} ({result.flight}): "
                  f"found {m.n_found}/{m.targets}\nseed spread {result.scenario.targets.spread_m:.0f} m, "
                  f"belief POS {m.belief_pos:.2f}, bound {m.search_bound:.2f}", fontsize=10)
-    ax.legend(loc="best", fontsize=7, markerscale=3)
+    # Scatter dots are tiny; their legend entries get readable proxies instead of a global marker scale.
+    handles, labels = ax.get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], ls="", marker="o", ms=5, c=h.get_facecolor()[0]) if hasattr(h, "get_offsets") else h
+               for h in handles]
+    handles.append(Line2D([], [], ls="--", c="k", marker="x"))
+    labels.append("hidden truth (x: at the end)")
+    ax.legend(handles, labels, loc="best", fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
