@@ -236,6 +236,9 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
 
 
 def _pos(belief: Belief) -> float:
-    """Probability of success so far by the belief: 1 - mean remaining mass (found targets count 1)."""
-    rem = [0.0 if belief.found[k] else belief.mass(k) for k in range(belief.n_targets)]
-    return 1.0 - float(np.mean(rem))
+    """Probability of success of the search flown so far, by the belief: 1 - the mean remaining mass.
+
+    A found target's weights freeze at the find, so this is the expected success of the path, not the
+    luck of the draw; it is what the search-theory bound limits.
+    """
+    return 1.0 - float(np.mean([belief.mass(k) for k in range(belief.n_targets)]))

@@ -19,8 +19,9 @@ Owns the global-local logic, the local branch and bound and the planner's state 
   horizon). If the best path in reach observes almost nothing (the neighbourhood is searched out), the UAV
   repositions to the window's heaviest area instead of wandering.
 - Time: after `search_time_s` of local search on a target the planner moves on to the next target in the
-  order; after the last one a new cycle starts from the first (a new order from where the UAV is), so the
-  UAV keeps searching until the run ends. A find also moves on.
+  order; after the last one a new cycle starts, so the UAV keeps searching until the run ends. The new
+  cycle's order is recomputed from where the UAV is, so the target just finished usually comes first
+  again (a second search_time_s there instead of a transit). A find also moves on.
 
 Differences from the public code, on purpose: the bound is admissible (so with the cap not hit the local
 path is optimal, which tests check against exhaustive search), cells are metric squares, and the kernel is
@@ -265,7 +266,9 @@ def eta_square_binned(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarr
     w = weights if float(weights.sum()) > 0.0 else np.ones_like(weights)
     ce, cn = belief.centroid(east_m, north_m, w)
     d = np.maximum(np.abs(east_m - ce), np.abs(north_m - cn))
-    cum = np.cumsum(np.bincount((d / bin_m).astype(np.int64), weights=w))
+    # Stray or undefined positions go in one far bin: they can only make the square larger.
+    far_bins = 1e6
+    cum = np.cumsum(np.bincount(np.fmin(d / bin_m, far_bins).astype(np.int64), weights=w))
     k = int(np.searchsorted(cum, eta * cum[-1] * (1.0 - 1e-12)))
     return ce, cn, (k + 1) * bin_m
 
@@ -285,6 +288,9 @@ class BranchAndBound:
         self.last_window: tuple[int, int, int, int] | None = None
         self.last_local: LocalPath | None = None
         self.stats = {"plans": 0, "local": 0, "transit": 0, "reposition": 0, "expansions": 0, "capped": 0}
+        # Load (or compile) the kernel now, once per process, rather than inside the first timed plan():
+        # about 0.5 s from numba's disk cache, several seconds when the cache has to be built.
+        local_path(np.zeros((2, 2)), (0, 0), 1)
 
     def plan(self, view: View) -> Plan:
         self.stats["plans"] += 1
