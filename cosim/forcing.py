@@ -562,14 +562,36 @@ def check_scenario_coverage(source: ForcingSource, scenario: Scenario, lat_min_d
                             lat_max_deg: float, lon_min_deg: float, lon_max_deg: float) -> None:
     """`ForcingSource.check_coverage` over the scenario's time span (`scenario_time_span`)."""
     start, end = scenario_time_span(scenario)
-    source.check_coverage(start, end, lat_min_deg, lat_max_deg, lon_min_deg, lon_max_deg)
+    with _named_by_scenario(scenario):
+        source.check_coverage(start, end, lat_min_deg, lat_max_deg, lon_min_deg, lon_max_deg)
 
 
 # --------------------------------------------------------------------------------------------------
 # Building
 
 
+class _named_by_scenario:
+    """Re-raise a forcing file's ScenarioError so the message names the scenario file first (where the
+    user fixes it), then the forcing file and what is wrong with it."""
+
+    def __init__(self, scenario: Scenario):
+        self.source = scenario.source
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, typ, exc, tb):
+        if isinstance(exc, ScenarioError) and self.source and exc.file != self.source:
+            raise ScenarioError(self.source, exc.key, f"{exc.file}: {exc.message}") from None
+        return False
+
+
 def build(scenario: Scenario) -> ForcingSource:
+    with _named_by_scenario(scenario):
+        return _build(scenario)
+
+
+def _build(scenario: Scenario) -> ForcingSource:
     """The forcing the scenario asks for. Files are opened (and checked) only when current or wind is
     "file"; every problem raises ScenarioError naming the file and key forcing.files."""
     fc = scenario.forcing

@@ -61,7 +61,7 @@ BAD = {
     "bad enum": (GOOD + '\n[forcing]\ncurrent = "tidal"\n', "forcing.current", "'synthetic'"),
     "missing forcing file": (GOOD + '\n[forcing]\ncurrent = "file"\nfiles = ["nowhere.nc"]\n', "forcing.files",
                              "nowhere.nc"),
-    "target on land": (GOOD.replace("distance_m = 3000", "positions = [{lat_deg = 53.70, lon_deg = 7.19}]"),
+    "target on land": (GOOD.replace("distance_m = 3000", "positions = [{lat_deg = 53.596, lon_deg = 7.206}]"),
                        "targets.positions[0]", "on land"),
     "not toml": ("this is = = not toml", None, "not valid TOML"),
 }

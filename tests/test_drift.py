@@ -8,15 +8,21 @@ from cosim.scenario import ScenarioError
 from conftest import make_scenario
 
 
+# Two reports well offshore, north of Norderney: no particle is seeded on land (OpenDrift would move
+# those to the nearest sea point and shift the cloud's mean).
+OFFSHORE = [{"lat_deg": 53.86, "lon_deg": 7.15}, {"lat_deg": 53.84, "lon_deg": 7.30}]
+
+
 @pytest.fixture(scope="module")
 def two_targets():
-    sc = make_scenario(targets={"count": 2, "distance_m": 6000, "particles": 300})
+    sc = make_scenario(targets={"distance_m": None, "positions": OFFSHORE, "particles": 300})
     inst = drift.make_instance(sc)
     return sc, inst, drift.drift(inst)
 
 
-def test_instance_draws_targets_at_the_distance_at_sea(two_targets):
-    sc, inst, _ = two_targets
+def test_instance_draws_targets_at_the_distance_at_sea():
+    sc = make_scenario(targets={"count": 2, "distance_m": 6000})
+    inst = drift.make_instance(sc)
     assert inst.n_targets == 2
     for lat, lon in inst.targets_latlon:
         e, n = inst.frame.to_local(lat, lon)
@@ -86,7 +92,7 @@ def test_disk_cache_round_trip(two_targets):
 
 
 def test_explicit_target_on_land_is_an_error():
-    sc = make_scenario(targets={"distance_m": None, "positions": [{"lat_deg": 53.70, "lon_deg": 7.19}]})
+    sc = make_scenario(targets={"distance_m": None, "positions": [{"lat_deg": 53.596, "lon_deg": 7.206}]})
     with pytest.raises(ScenarioError) as err:
         drift.make_instance(sc)
     assert err.value.key == "targets.positions[0]"

@@ -343,7 +343,7 @@ def test_file_outside_the_scenario_time_is_refused():
     with pytest.raises(ScenarioError) as err:
         forcing.check_scenario_coverage(src, sc, 67.2, 67.5, 13.5, 14.5)
     assert err.value.key == "forcing.files"
-    assert "Nordic_subset.nc" in err.value.file
+    assert "Nordic_subset.nc" in err.value.message
     assert "2016-02-02T12:00Z" in err.value.message and "2024-06-01" in err.value.message
     # Inside time and area: no complaint. Outside the area: complaint.
     inside = scenario({"current": "file", "files": [NORDIC.name]}, source=DATA / "scenario.toml",
@@ -362,7 +362,7 @@ def test_missing_file(tmp_path):
     with pytest.raises(ScenarioError) as err:
         forcing.build(sc)
     assert err.value.key == "forcing.files"
-    assert err.value.file == str(tmp_path / "nowhere.nc")
+    assert str(tmp_path / "nowhere.nc") in err.value.message
     assert "not found" in err.value.message
 
 
@@ -372,7 +372,7 @@ def test_garbage_file(tmp_path):
     sc = scenario({"wind": "file", "files": ["junk.nc"]}, source=tmp_path / "s.toml")
     with pytest.raises(ScenarioError) as err:
         forcing.build(sc)
-    assert err.value.key == "forcing.files" and err.value.file == str(junk)
+    assert err.value.key == "forcing.files" and str(junk) in err.value.message
     assert "netCDF" in err.value.message
 
 
@@ -381,7 +381,7 @@ def test_file_without_the_asked_variable():
     sc = scenario({"current": "file", "files": [AROME.name]}, source=DATA / "scenario.toml")
     with pytest.raises(ScenarioError) as err:
         forcing.build(sc)
-    assert err.value.key == "forcing.files" and err.value.file == str(AROME)
+    assert err.value.key == "forcing.files" and str(AROME) in err.value.message
     assert "eastward_sea_water_velocity" in err.value.message  # says what would be accepted
 
 
