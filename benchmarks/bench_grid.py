@@ -21,7 +21,9 @@ PLANNERS = ["spiral", "boustrophedon", "bnb15", "bnb35", "bnb50"]
 
 sc = scenario.load("paper-20km").with_overrides(targets={"count": 2})
 inst = drift.make_instance(sc, 1)
-drift.landmask()
+from cosim.campaign import _preload
+
+_preload()  # OpenDrift import and landmask: one-off per process, not part of the drift figure
 t0 = time.perf_counter()
 res = drift.run_leeway(inst)
 t_drift = time.perf_counter() - t0

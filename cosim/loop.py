@@ -53,6 +53,7 @@ class RunResult:
     planner_wall_s: float
     status: str = "ok"
     labels: list[tuple[float, str]] = field(default_factory=list)
+    weights: list[np.ndarray] | None = None  # final belief weights per target
 
     def summary(self) -> dict:
         sc = self.scenario
@@ -232,7 +233,7 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     track_cols = dict(zip(("t_s", "east_m", "north_m", "alt_m", "heading_rad", "airspeed_mps", "groundspeed_mps"),
                           arr.T))
     return RunResult(sc, instance, result, planner, flight, metrics, track_cols, finds, n_plans, end_reason, t_end,
-                     time.perf_counter() - wall0, planner_wall, labels=labels)
+                     time.perf_counter() - wall0, planner_wall, labels=labels, weights=belief.weights)
 
 
 def _pos(belief: Belief) -> float:

@@ -38,6 +38,9 @@ def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the run folder is an ordinary folder
     try:
         summary = result.summary()
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

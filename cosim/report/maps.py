@@ -17,7 +17,7 @@ def plot_run(result, path) -> None:
     tr = result.track
     dr = result.drift
     t_end = result.sim_time_s
-    fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
+    fig, ax = plt.subplots(figsize=(8, 7), dpi=110)  # resized to the extent below
     colours = ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
     xs, ys = [tr["east_m"]], [tr["north_m"]]
     found = {f.target: f for f in result.finds}
@@ -26,9 +26,17 @@ def plot_run(result, path) -> None:
         e0, n0 = dr.positions(k, 0.0)
         e1, n1 = dr.positions(k, t_show)
         step = max(1, len(e0) // 4000)
-        ax.scatter(e0[::step] / 1e3, n0[::step] / 1e3, s=1, c="0.75", lw=0, zorder=1)
-        ax.scatter(e1[::step] / 1e3, n1[::step] / 1e3, s=1.5, c=colours[k % len(colours)], lw=0, alpha=0.5,
+        ax.scatter(e0[::step] / 1e3, n0[::step] / 1e3, s=1, c="0.85", lw=0, zorder=1,
+                   label="belief at takeoff" if k == 0 else None)
+        # Negative information: particles the camera has swept (weight down to under half) are drawn pale.
+        w = result.weights[k] if result.weights is not None else np.full(len(e1), 1.0 / len(e1))
+        swept = w[::step] < 0.5 / len(e1)
+        es, ns = e1[::step] / 1e3, n1[::step] / 1e3
+        ax.scatter(es[~swept], ns[~swept], s=1.5, c=colours[k % len(colours)], lw=0, alpha=0.5,
                    zorder=2, label=f"target {k} belief at {t_show / 60:.0f} min")
+        if swept.any():
+            ax.scatter(es[swept], ns[swept], s=1.5, c="0.25", lw=0, alpha=0.5, zorder=2,
+                       label=f"target {k} particles searched (weight < 1/2)")
         t = dr.times_s[(dr.times_s >= 0) & (dr.times_s <= t_show)]
         truth = np.array([dr.truth(k, ti) for ti in np.append(t, t_show)])
         ax.plot(truth[:, 0] / 1e3, truth[:, 1] / 1e3, "k--", lw=1, zorder=4)
@@ -50,6 +58,8 @@ def plot_run(result, path) -> None:
     land = on_land(lat, lon).reshape(gx.shape)
     ax.imshow(land, origin="lower", extent=(x0, x1, y0, y1), cmap=ListedColormap(["#e8f1fa", "#d9cfa8"]),
               vmin=0, vmax=1, zorder=0, aspect="equal")
+    aspect = (x1 - x0) / (y1 - y0)
+    fig.set_size_inches(min(12.0, max(5.5, 6.5 * aspect + 1.5)), 7.0)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_xlabel("east of takeoff [km]")
