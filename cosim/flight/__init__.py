@@ -22,8 +22,12 @@ class Frame:
     heading_rad: float
     airspeed_mps: float
     groundspeed_mps: float
-    footprint: object  # has contains(east, north) -> bool mask, area_m2
+    footprint: object  # has contains(east, north) -> bool mask, area_m2 (swept since the last frame)
     reached: int = 0  # waypoints reached during this frame
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    energy_left_wh: float | None = None  # None where the model has no battery (grid)
+    mode: str = "AUTO"  # commander mode: AUTO, RTL, LOITER
 
 
 class FlightModel(Protocol):
@@ -40,6 +44,10 @@ class FlightModel(Protocol):
     @property
     def exhausted(self) -> bool:
         """True when the endurance (or energy) limit ends the flight."""
+
+    # Flying models also offer: `frame()` (the current state as a Frame), `end_reason: str | None` (why
+    # the flight ended, e.g. "energy reserve: returned home") and `failure: str | None` (set when the run
+    # failed inside the simulation: sea impact, stall spin, non-finite state).
 
 
 def make(name: str, **kwargs) -> FlightModel:
