@@ -68,8 +68,11 @@ def _check_planners(names: list[str], scenario) -> None:
 
 
 def _check_flight(flight: str) -> None:
-    if flight != "grid":
-        raise UsageError(f"--flight: unknown flight model '{flight}'; available: grid")
+    from cosim.flight import FLIGHT_MODELS
+
+    for name in flight.split(","):
+        if name not in FLIGHT_MODELS:
+            raise UsageError(f"--flight: unknown flight model '{name}'; available: {', '.join(FLIGHT_MODELS)}")
 
 
 def cmd_run(args) -> int:
@@ -102,7 +105,11 @@ def _print_run(s: dict, out: Path) -> None:
           f"(cookie-cutter, sigma = seed spread {s['settings']['seed_spread_m']:.0f} m, time on scene "
           f"{', '.join(f'{t / 60:.1f}' for t in s['time_on_scene_s'])} min)")
     print(f"  wall {s['wall_time_s']:.2f} s (drift {s['drift_wall_s']:.2f} s, planner {s['planner_wall_s']:.2f} s)")
-    print(f"  results in {out}/ (summary.json, track.csv, map.png)")
+    if s["energy_left_wh"] is not None:
+        print(f"  energy used {s['energy_used_wh']:.0f} Wh, left {s['energy_left_wh']:.0f} Wh")
+    if s["status"] != "ok":
+        print(f"  run FAILED: {s['failure']}")
+    print(f"  results in {out}/ (summary.json, track.csv, map.png{', footprints.csv' if s['flight'] != 'grid' else ''})")
 
 
 def cmd_campaign(args) -> int:

@@ -18,12 +18,18 @@ import numpy as np
 import planners
 from cosim import drift as _drift
 from cosim.belief import Belief
-from cosim.flight import Frame, make as make_flight
+from cosim.flight import FLIGHT_MODELS, Frame, make as make_flight
 from cosim.geo import CellGrid
+from cosim.mission import merge_legs
 from cosim.metrics import RunMetrics, cookie_cutter_bound
 from cosim.scenario import Scenario, ScenarioError
-from cosim.sensor import Detector
+from cosim.sensor import Camera, Detector, Pose as CameraPose, frame_coverage
 from planners.base import Limits, Plan, TargetView, VehicleState, View, Waypoint
+
+G0_MPS2 = 9.80665
+PLANNING_BANK_DEG = 30.0  # the turn radius planners are told about (the autopilot may bank to bank_max_deg)
+TRACK_COLUMNS = ("t_s", "east_m", "north_m", "alt_m", "heading_rad", "airspeed_mps", "groundspeed_mps",
+                 "roll_rad", "pitch_rad", "energy_left_wh")
 
 POS_CURVE_STEP_S = 60.0
 
@@ -44,7 +50,7 @@ class RunResult:
     planner: str
     flight: str
     metrics: RunMetrics
-    track: dict[str, np.ndarray]  # t_s, east_m, north_m, alt_m, heading_rad, airspeed_mps, groundspeed_mps
+    track: dict[str, np.ndarray]  # TRACK_COLUMNS, plus "mode" (list of str)
     finds: list[Find]
     plans: int
     end_reason: str
@@ -54,6 +60,9 @@ class RunResult:
     status: str = "ok"
     labels: list[tuple[float, str]] = field(default_factory=list)
     weights: list[np.ndarray] | None = None  # final belief weights per target
+    footprints: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (t_s, corners east/north)
+    energy_start_wh: float | None = None
+    failure: str | None = None
 
     def summary(self) -> dict:
         sc = self.scenario
@@ -65,6 +74,9 @@ class RunResult:
             **self.metrics.as_dict(),
             "status": self.status,
             "end_reason": self.end_reason,
+            "failure": self.failure,
+            "energy_used_wh": self.energy_used_wh,
+            "energy_left_wh": self.energy_left_wh,
             "sim_time_s": round(self.sim_time_s, 3),
             "wall_time_s": round(self.wall_time_s, 3),
             "planner_wall_s": round(self.planner_wall_s, 4),
@@ -87,8 +99,21 @@ class RunResult:
                 "cell_m": sc.search.cell_m,
                 "connectivity": sc.search.connectivity,
                 "planner_options": sc.search.planner_options(self.planner),
+                "turbulence": sc.forcing.turbulence if self.flight == "jsbsim" else "off",
+                "camera_mount": sc.uav.camera_mount,
+                "estimator": sc.uav.estimator if self.flight != "grid" else None,
             },
         }
+
+    @property
+    def energy_left_wh(self) -> float | None:
+        e = self.track["energy_left_wh"]
+        return None if self.energy_start_wh is None or np.isnan(e[-1]) else round(float(e[-1]), 3)
+
+    @property
+    def energy_used_wh(self) -> float | None:
+        left = self.energy_left_wh
+        return None if left is None else round(self.energy_start_wh - left, 3)
 
     @property
     def footprint_m(self) -> float:
@@ -110,8 +135,9 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     wall0 = time.perf_counter()
     planner = planner or scenario.search.planner
     flight = flight or scenario.search.flight
-    if flight != "grid":
-        raise ScenarioError(scenario.source, "search.flight", f"unknown flight model '{flight}'; available: grid")
+    if flight not in FLIGHT_MODELS:
+        raise ScenarioError(scenario.source, "search.flight",
+                            f"unknown flight model '{flight}'; available: {', '.join(FLIGHT_MODELS)}")
     try:
         plan_obj = planners.make(planner, scenario.search.planner_options(planner))
     except planners.UnknownPlanner as exc:
@@ -124,17 +150,20 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     sc = scenario
     grid = CellGrid(sc.search.cell_m, sc.search.grid_size_m / 2.0)
     home = (0.0, 0.0)  # the takeoff is the frame origin
-    model = make_flight(flight, grid=grid, airspeed_mps=sc.uav.airspeed_mps, endurance_s=sc.uav.endurance_s,
-                        altitude_m=sc.uav.altitude_m, connectivity=sc.search.connectivity)
+    model = _make_model(sc, instance, flight, grid, home)
+    flying = flight != "grid"
     pod = sc.search.detection.pod
     detector = Detector(pod, _drift.stream(instance.seed, "sensor"))
-    limits = Limits(airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m, footprint_m=grid.cell_m,
-                    turn_radius_m=0.0, grid=grid, connectivity=sc.search.connectivity, pod=pod)
+    turn_radius_m = sc.uav.airspeed_mps**2 / (G0_MPS2 * math.tan(math.radians(PLANNING_BANK_DEG))) if flying else 0.0
+    limits = Limits(airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m,
+                    footprint_m=sc.footprint_m if flying else grid.cell_m, turn_radius_m=turn_radius_m, grid=grid,
+                    connectivity=sc.search.connectivity, pod=pod)
     n_targets = instance.n_targets
     belief = Belief([sc.targets.particles] * n_targets)
     finds: list[Find] = []
     first_contact: list[float | None] = [None] * n_targets
     search_end: list[float | None] = [None] * n_targets
+    area_on_scene = [0.0] * n_targets
     track: list[tuple] = []
     pos_curve: list[tuple[float, float]] = [(0.0, 0.0)]
     planner_wall = 0.0
@@ -149,6 +178,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
             inside = frame.footprint.contains(e, n)
             if first_contact[k] is None and inside.any():
                 first_contact[k] = frame.t_s
+            if first_contact[k] is not None:
+                area_on_scene[k] += frame.footprint.area_m2
             belief.observe(k, inside, pod)
             te, tn = result.truth(k, frame.t_s)
             if detector.detect(bool(frame.footprint.contains(te, tn))):
@@ -161,7 +192,7 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     def ask(frame: Frame) -> Plan:
         nonlocal planner_wall, n_plans
         vehicle = VehicleState(frame.east_m, frame.north_m, frame.alt_m, frame.heading_rad, frame.airspeed_mps,
-                               frame.groundspeed_mps, model.time_left_s)
+                               frame.groundspeed_mps, model.time_left_s, frame.energy_left_wh)
         view = View(frame.t_s, vehicle, home, limits, _views(result, belief), tuple(f.target for f in finds))
         t0 = time.perf_counter()
         p = plan_obj.plan(view)
@@ -169,16 +200,25 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         n_plans += 1
         if p.label:
             labels.append((frame.t_s, p.label))
-        model.set_waypoints(p.waypoints)
+        # Flying models get legs (cell paths merged), at the search altitude unless the planner says otherwise.
+        model.set_waypoints(merge_legs(p.waypoints, start=(frame.east_m, frame.north_m)) if flying else p.waypoints)
         return p
+
+    modes: list[str] = []
+    footprints: list[tuple[float, np.ndarray]] = []
 
     def record(frame: Frame) -> None:
         track.append((frame.t_s, frame.east_m, frame.north_m, frame.alt_m, frame.heading_rad,
-                      frame.airspeed_mps, frame.groundspeed_mps))
+                      frame.airspeed_mps, frame.groundspeed_mps, frame.roll_rad, frame.pitch_rad,
+                      np.nan if frame.energy_left_wh is None else frame.energy_left_wh))
+        modes.append(frame.mode)
+        if flying:
+            footprints.append((frame.t_s, frame.footprint.corners()))
         if frame.t_s - pos_curve[-1][0] >= POS_CURVE_STEP_S:
             pos_curve.append((frame.t_s, _pos(belief)))
 
     frame = model.frame()
+    energy_start = frame.energy_left_wh
     record(frame)
     sense(frame)
     plan = ask(frame)
@@ -192,7 +232,7 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         nxt = model.step()
         if nxt is None:
             if model.exhausted:
-                end_reason = "endurance"
+                end_reason = getattr(model, "end_reason", None) or "endurance"
                 break
             if not plan.replan_on_complete:
                 end_reason = "mission complete"
@@ -223,17 +263,44 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         end = search_end[k] if search_end[k] is not None else t_end
         t_scene = 0.0 if first_contact[k] is None else max(0.0, end - first_contact[k]) + grid.cell_m / sc.uav.airspeed_mps
         on_scene.append(t_scene)
-        bounds.append(cookie_cutter_bound(grid.cell_m, sc.uav.airspeed_mps, t_scene, sigma))
+        bounds.append(cookie_cutter_bound(limits.footprint_m, sc.uav.airspeed_mps, t_scene, sigma, area_on_scene[k]))
     found_flags = [bool(belief.found[k]) for k in range(n_targets)]
     find_times = [None] * n_targets
     for f in finds:
         find_times[f.target] = f.t_s
     metrics = RunMetrics(n_targets, found_flags, find_times, on_scene, bounds, pos_curve)
     arr = np.array(track, dtype=float)
-    track_cols = dict(zip(("t_s", "east_m", "north_m", "alt_m", "heading_rad", "airspeed_mps", "groundspeed_mps"),
-                          arr.T))
+    track_cols = dict(zip(TRACK_COLUMNS, arr.T))
+    track_cols["mode"] = modes
+    failure = getattr(model, "failure", None)
     return RunResult(sc, instance, result, planner, flight, metrics, track_cols, finds, n_plans, end_reason, t_end,
-                     time.perf_counter() - wall0, planner_wall, labels=labels, weights=belief.weights)
+                     time.perf_counter() - wall0, planner_wall, status="failed" if failure else "ok", labels=labels,
+                     weights=belief.weights, footprints=footprints, energy_start_wh=energy_start, failure=failure)
+
+
+def _make_model(sc: Scenario, instance: _drift.Instance, flight: str, grid: CellGrid, home: tuple[float, float]):
+    if flight == "grid":
+        return make_flight("grid", grid=grid, airspeed_mps=sc.uav.airspeed_mps, endurance_s=sc.uav.endurance_s,
+                           altitude_m=sc.uav.altitude_m, connectivity=sc.search.connectivity)
+    from cosim import forcing as _forcing
+
+    fov = sc.uav.camera_fov_deg
+    camera = Camera(fov, fov, mounting=sc.uav.camera_mount)
+
+    def footprint(prev, pose):
+        """What the camera newly covers between the previous frame's pose and this one (attitude-true)."""
+        cur = CameraPose(pose.east_m, pose.north_m, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
+        if prev is None or prev is pose:
+            return frame_coverage(camera, None, cur)
+        before = CameraPose(prev.east_m, prev.north_m, prev.alt_m, prev.roll_rad, prev.pitch_rad, prev.yaw_rad)
+        return frame_coverage(camera, before, cur)
+
+    return make_flight(flight, frame=instance.frame, start_time=sc.start_time, forcing=_forcing.build(sc),
+                       airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m,
+                       endurance_s=sc.uav.endurance_s, footprint_fn=footprint,
+                       rng=_drift.stream(instance.seed, "turbulence"), turbulence=sc.forcing.turbulence,
+                       area_half_size_m=sc.search.grid_size_m / 2.0, frame_hz=sc.search.frame_hz,
+                       start=sc.uav.start, home=home, estimator=sc.uav.estimator, bank_max_deg=sc.uav.bank_max_deg)
 
 
 def _pos(belief: Belief) -> float:

@@ -10,7 +10,8 @@ with effort Z = W V T (sweep width x speed x time on scene): POS <= 1 - exp(-Z /
 is that Gaussian convolved with independent drift displacements, a mixture of Gaussians of the same
 sigma, and no mixture component can be covered better than the Gaussian itself, so the bound holds for
 the drifted cloud too (up to the small gain a searcher makes by moving with the drift). Time on scene for
-a target runs from the first frame whose footprint covers any of its particles to the end of its search.
+a target runs from the first frame whose footprint covers any of its particles to the end of its search;
+the flying models' effort is the larger of W V T and the area the footprint newly covered in that time.
 """
 
 from __future__ import annotations
@@ -21,13 +22,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-def cookie_cutter_bound(sweep_width_m: float, speed_mps: float, time_on_scene_s: float, sigma_m: float) -> float:
-    """Upper bound on the probability of success, 1 - exp(-Z / (2 pi sigma^2)), Z = W V T."""
+def cookie_cutter_bound(sweep_width_m: float, speed_mps: float, time_on_scene_s: float, sigma_m: float,
+                        searched_area_m2: float = 0.0) -> float:
+    """Upper bound on the probability of success, 1 - exp(-Z / (2 pi sigma^2)).
+
+    Z = W V T, or the area the footprint actually covered on scene if that is larger: a banked camera's
+    stretched footprint really covers more than W V T, and the bound must hold for what was flown.
+    """
     if time_on_scene_s <= 0.0:
         return 0.0
     if sigma_m <= 0.0:
         return 1.0
-    z_m2 = sweep_width_m * speed_mps * time_on_scene_s
+    z_m2 = max(sweep_width_m * speed_mps * time_on_scene_s, searched_area_m2)
     return 1.0 - math.exp(-z_m2 / (2.0 * math.pi * sigma_m**2))
 
 

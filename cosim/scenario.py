@@ -111,6 +111,8 @@ class Forcing(_Strict):
 
     current: Literal["synthetic", "constant", "file"] = "synthetic"
     wind: Literal["synthetic", "constant", "file"] = "synthetic"
+    # Dryden turbulence (MIL-F-8785C) for the jsbsim flight model, seeded from the instance.
+    turbulence: Literal["off", "light", "moderate", "severe"] = "off"
     files: list[str] = []
     constant: ConstantForcing = ConstantForcing()
     synthetic: SyntheticForcing = SyntheticForcing()
@@ -148,6 +150,13 @@ class Uav(_Strict):
     altitude_m: Annotated[float, Field(ge=10, le=3000)] = 100.0
     endurance_s: Annotated[float, Field(gt=0, le=24 * 3600)] = 7200.0
     camera_fov_deg: Annotated[float, Field(gt=1, lt=170)] = 53.13
+    # strapdown: the camera looks down the body axis, so a bank moves the footprint; gimbal: stabilised.
+    camera_mount: Literal["strapdown", "gimbal"] = "strapdown"
+    # The flying models start in the air over the takeoff at search altitude (takeoff is not modelled).
+    start: Literal["air"] = "air"
+    # kalman: the autopilot flies on a navigation filter fusing noisy GPS, baro and airspeed; truth: on truth.
+    estimator: Literal["kalman", "truth"] = "kalman"
+    bank_max_deg: Annotated[float, Field(ge=35, le=45)] = 40.0
 
 
 class Detection(_Strict):
@@ -161,7 +170,8 @@ class Detection(_Strict):
 
 class Search(_Strict):
     planner: str = "spiral"
-    flight: Literal["grid"] = "grid"
+    flight: Literal["grid", "pointmass", "jsbsim"] = "grid"
+    frame_hz: Literal[2, 4, 5, 10] = 2  # sensor frames per second of the flying models
     cell_m: Annotated[float, Field(ge=5, le=2000)] = 100.0
     grid_size_m: Annotated[float, Field(ge=1000, le=1_000_000)] = 250_000.0
     connectivity: Literal[4, 8] = 8

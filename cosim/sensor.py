@@ -419,3 +419,46 @@ def frame_footprint(camera: Camera, prev_pose: Pose | None, pose: Pose) -> Polyg
         return PolygonFootprint(now.corners_en, degraded=now.degraded)
     before = camera.project(prev_pose)
     return swept_footprint(before.corners_en, now.corners_en, degraded=before.degraded or now.degraded)
+
+
+@dataclass(frozen=True)
+class NewCoverage:
+    """What one sensor frame adds: the footprint swept since the last frame minus the last frame's own
+    footprint.
+
+    Frames at 2 Hz overlap by most of a footprint, so crediting the whole swept hull every frame would
+    look at each particle (and draw a detection for the truth) about footprint-length / (V dt) times per
+    pass, turning any miss probability into almost certain detection. Crediting only the new area gives
+    one look per pass, as the grid model's one look per cell. The previous footprint lies inside the hull,
+    so the new area is exactly area(hull) - area(previous).
+    """
+
+    swept: PolygonFootprint
+    previous: PolygonFootprint | None
+
+    @property
+    def degraded(self) -> bool:
+        return self.swept.degraded
+
+    @property
+    def area_m2(self) -> float:
+        prev = self.previous.area_m2 if self.previous is not None else 0.0
+        return max(0.0, self.swept.area_m2 - prev)
+
+    def contains(self, east_m, north_m):
+        inside = self.swept.contains(east_m, north_m)
+        if self.previous is not None:
+            inside &= ~self.previous.contains(east_m, north_m)
+        return inside
+
+    def corners(self) -> np.ndarray:
+        return self.swept.corners()
+
+
+def frame_coverage(camera: Camera, prev_pose: Pose | None, pose: Pose) -> NewCoverage:
+    """The area one sensor frame newly covers (see NewCoverage)."""
+    swept = frame_footprint(camera, prev_pose, pose)
+    if prev_pose is None:
+        return NewCoverage(swept, None)
+    before = camera.project(prev_pose)
+    return NewCoverage(swept, PolygonFootprint(before.corners_en, degraded=before.degraded))

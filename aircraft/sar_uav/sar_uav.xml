@@ -184,6 +184,7 @@
   </propulsion>
 
   <system file="systems/sar_uav_propulsion"/>
+  <system file="systems/sar_uav_autopilot"/>
 
   <flight_control name="sar_uav FCS">
     <!-- elevator +-25 deg -->

@@ -50,12 +50,23 @@ class FlightModel(Protocol):
     # failed inside the simulation: sea impact, stall spin, non-finite state).
 
 
+FLIGHT_MODELS = ("grid", "pointmass", "jsbsim")
+
+
 def make(name: str, **kwargs) -> FlightModel:
     if name == "grid":
         from cosim.flight.grid import GridFlight
 
         return GridFlight(**kwargs)
-    raise ValueError(f"unknown flight model '{name}'; available: grid")
+    if name == "pointmass":
+        from cosim.flight.pointmass import PointMassFlight
+
+        return PointMassFlight(**kwargs)
+    if name == "jsbsim":
+        from cosim.flight.jsbsim import JSBSimFlight
+
+        return JSBSimFlight(**kwargs)
+    raise ValueError(f"unknown flight model '{name}'; available: {', '.join(FLIGHT_MODELS)}")
 
 
 __all__ = ["Frame", "FlightModel", "make", "np"]

@@ -23,13 +23,27 @@ def write_track_csv(result, path: Path) -> None:
     lat, lon = result.instance.frame.to_latlon(tr["east_m"], tr["north_m"])
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s", "lat_deg", "lon_deg", "alt_m", "east_m", "north_m", "heading_deg", "airspeed_mps",
-                    "groundspeed_mps"])
+        w.writerow(["t_s", "lat_deg", "lon_deg", "alt_m", "east_m", "north_m", "roll_deg", "pitch_deg", "yaw_deg",
+                    "airspeed_mps", "groundspeed_mps", "energy_left_wh", "mode"])
         for r in range(len(tr["t_s"])):
+            energy = tr["energy_left_wh"][r]
             w.writerow([f"{tr['t_s'][r]:.3f}", f"{lat[r]:.7f}", f"{lon[r]:.7f}", f"{tr['alt_m'][r]:.2f}",
-                        f"{tr['east_m'][r]:.2f}", f"{tr['north_m'][r]:.2f}",
-                        f"{math.degrees(tr['heading_rad'][r]) % 360:.1f}", f"{tr['airspeed_mps'][r]:.3f}",
-                        f"{tr['groundspeed_mps'][r]:.3f}"])
+                        f"{tr['east_m'][r]:.2f}", f"{tr['north_m'][r]:.2f}", f"{math.degrees(tr['roll_rad'][r]):.2f}",
+                        f"{math.degrees(tr['pitch_rad'][r]):.2f}", f"{math.degrees(tr['heading_rad'][r]) % 360:.1f}",
+                        f"{tr['airspeed_mps'][r]:.3f}", f"{tr['groundspeed_mps'][r]:.3f}",
+                        "" if np.isnan(energy) else f"{energy:.3f}", tr["mode"][r]])
+
+
+def write_footprints_csv(result, path: Path) -> None:
+    """One row per sensor frame: the swept footprint's corners as lat/lon pairs (up to 8 for a swept hull)."""
+    frame = result.instance.frame
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_s", "n_corners", "corners_latlon"])
+        for t_s, corners in result.footprints:
+            corners = np.asarray(corners, dtype=float).reshape(-1, 2)
+            lat, lon = frame.to_latlon(corners[:, 0], corners[:, 1])
+            w.writerow([f"{t_s:.3f}", len(corners), " ".join(f"{a:.7f},{o:.7f}" for a, o in zip(lat, lon))])
 
 
 def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
@@ -45,6 +59,8 @@ def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
         summary = result.summary()
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         write_track_csv(result, tmp / "track.csv")
+        if result.footprints:
+            write_footprints_csv(result, tmp / "footprints.csv")
         if with_map:
             from cosim.report.maps import plot_run
 

@@ -1,0 +1,117 @@
+"""The autopilot, split as PX4 splits it: estimator -> navigator -> guidance -> control, with a commander.
+
+    estimator  (estimator.py)  sensors -> NavState (truth pass-through or a Kalman filter)
+    navigator  (navigator.py)  mission items, acceptance, loiter, RTL          -> NavSetpoint
+    guidance   (guidance.py)   L1 lateral guidance and TECS (pure functions)   -> AttitudeSetpoint
+    control    (control.py)    attitude limits; the attitude loops themselves run inside JSBSim
+                               (aircraft/sar_uav/systems/sar_uav_autopilot.xml) or, for the point-mass
+                               model, as a first-order roll response
+    commander  (commander.py)  modes AUTO / LOITER / RTL, energy and geofence failsafes, failures
+
+`Autopilot` wires the stages for one guidance tick; every flight model that flies (pointmass, jsbsim) uses
+the same object, so the two models differ only in the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from cosim.autopilot import commander as _cmd
+from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint
+from cosim.autopilot.guidance import L1Params, TecsParams, TecsState, l1_loiter, l1_track, tecs
+from cosim.autopilot.navigator import LOITER_RADIUS_M, Navigator, NavSetpoint
+from cosim.flight import energy as _energy
+
+
+@dataclass(frozen=True)
+class NavState:
+    """The estimated vehicle state the autopilot flies on (local frame, SI)."""
+
+    t_s: float
+    east_m: float
+    north_m: float
+    alt_m: float
+    vel_e_mps: float  # ground velocity
+    vel_n_mps: float
+    climb_mps: float
+    airspeed_mps: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+
+
+class Autopilot:
+    def __init__(self, airspeed_mps: float, altitude_m: float, battery, home=(0.0, 0.0),
+                 area_half_size_m: float | None = None, loiter_radius_m: float = LOITER_RADIUS_M,
+                 l1: L1Params = L1Params(), tecs_params: TecsParams = TecsParams(),
+                 limits: AttitudeLimits = AttitudeLimits()):
+        self.airspeed_mps = airspeed_mps
+        self.altitude_m = altitude_m
+        self.battery = battery
+        self.home = (float(home[0]), float(home[1]))
+        self.area_half_size_m = area_half_size_m
+        self.l1 = replace(l1, bank_max_rad=min(l1.bank_max_rad, limits.bank_max_rad))
+        self.tecs_params = tecs_params
+        self.limits = limits
+        self.navigator = Navigator(altitude_m, self.home[0], self.home[1], loiter_radius_m)
+        self.commander = _cmd.Commander()
+        self._tecs = TecsState()
+        self._v_prev: float | None = None
+        self._vdot = 0.0
+        self.setpoint: NavSetpoint | None = None
+        self.crosstrack_m = 0.0
+
+    @property
+    def mode(self) -> str:
+        return self.commander.mode
+
+    def set_mission(self, waypoints, east_m: float, north_m: float) -> None:
+        if self.commander.mode == _cmd.RTL:
+            return  # the failsafe owns the aircraft
+        self.navigator.set_mission(waypoints, east_m, north_m)
+        self.commander.mode = _cmd.AUTO if waypoints else _cmd.LOITER
+
+    def failsafes(self, s: NavState, energy_left_wh: float, energy_home_wh: float) -> None:
+        if self.commander.mode == _cmd.RTL:
+            return
+        reason = None
+        if _energy.rtl_due(energy_left_wh, energy_home_wh, self.battery):
+            reason = "energy reserve"
+        elif _cmd.outside_area(s.east_m, s.north_m, *self.home, self.area_half_size_m):
+            reason = "left area"
+        if reason is not None and self.commander.order_rtl(reason):
+            self.navigator.return_to_launch(s.east_m, s.north_m)
+
+    @property
+    def home_reached(self) -> bool:
+        return self.commander.mode == _cmd.RTL and self.navigator.loiter_centre is not None
+
+    def update(self, s: NavState, dt_s: float) -> tuple[AttitudeSetpoint, int]:
+        """One guidance tick: navigator -> L1 + TECS. Returns the attitude setpoint and waypoints reached."""
+        vg = math.hypot(s.vel_e_mps, s.vel_n_mps)
+        l1_m = self.l1.damping * self.l1.period_s * max(vg, 1.0) / math.pi
+        sp, reached = self.navigator.update(s.east_m, s.north_m, s.t_s, l1_m)
+        self.setpoint = sp
+        if self.commander.mode == _cmd.AUTO and self.navigator.complete:
+            self.commander.mode = _cmd.LOITER
+        if sp.kind == "track":
+            lat = l1_track(sp.prev_e, sp.prev_n, sp.next_e, sp.next_n, s.east_m, s.north_m,
+                           s.vel_e_mps, s.vel_n_mps, self.l1)
+        else:
+            lat = l1_loiter(sp.next_e, sp.next_n, sp.radius_m, sp.direction, s.east_m, s.north_m,
+                            s.vel_e_mps, s.vel_n_mps, self.l1)
+        self.crosstrack_m = lat.crosstrack_m
+        v = s.airspeed_mps
+        if self._v_prev is not None and dt_s > 0:
+            a = min(1.0, dt_s / 0.5)  # 0.5 s low-pass on the differentiated airspeed
+            self._vdot += a * ((v - self._v_prev) / dt_s - self._vdot)
+        self._v_prev = v
+        out, self._tecs = tecs(sp.alt_m, self.airspeed_mps, s.alt_m, s.climb_mps, v, self._vdot, s.roll_rad,
+                               dt_s, self._tecs, self.tecs_params)
+        lim = self.limits
+        bank = max(-lim.bank_max_rad, min(lim.bank_max_rad, lat.bank_rad))
+        return AttitudeSetpoint(bank, out.pitch_rad, out.throttle), reached
+
+
+__all__ = ["Autopilot", "NavState"]

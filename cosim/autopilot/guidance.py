@@ -1,0 +1,195 @@
+"""Guidance: lateral path following (L1) and total energy control (TECS), as pure functions.
+
+Geometry is the local frame: x east, y north (metres), bearings clockwise from north, bank positive
+right. A positive lateral acceleration turns right.
+
+L1 path following (Park, Deyst & How, "A New Nonlinear Guidance Logic for Trajectory Tracking", AIAA GNC
+2004; as in ArduPilot's AP_L1_Control):
+
+    L1 = zeta T Vg / pi                              look-ahead distance
+    eta = eta_xtrack + eta_course                    angle from the ground velocity to the L1 point
+    eta_xtrack = asin(-xtrack / L1)                  xtrack > 0 right of the track (clipped to +-45 deg)
+    eta_course = wrap(track_bearing - course)
+    a_lat = 4 zeta^2 Vg^2 sin(eta) / L1              (clipped to +-90 deg for eta)
+    bank = atan(a_lat / g)
+
+Working on the ground velocity makes the law wind-aware: a steady crosswind is flown as a crab angle
+with no steady cross-track error, as long as the wind is slower than the aircraft. When the aircraft is
+behind the leg's start and farther than L1 from it, it first steers at the start point (ArduPilot's
+capture logic).
+
+Loiter (circle of radius R about C, clockwise for direction +1): the desired course is the circle's
+tangent turned towards the circle by atan((d - R) / (L1 / 2)) (a vector-field law), and
+
+    a_lat = dir Vg^2 / max(d, R/2) [feed-forward]  +  Vg wrap(chi_d - chi) / tau_chi
+
+so far from the circle the aircraft heads for its centre and on it flies the centripetal acceleration.
+
+TECS (Lambregts 1983; ArduPilot AP_TECS): specific total energy E = g h + V^2/2 and balance B = g h - V^2/2.
+
+    hdot_sp = clip((h_sp - h) / tau_h, -sink_max, climb_max),  Vdot_sp = clip((V_sp - V) / tau_v, +-a_max)
+    Edot_sp = g hdot_sp + V Vdot_sp,   Edot = g hdot + V Vdot
+    throttle = thr_cruise + Edot_sp / Edot_max (thr_max - thr_cruise) + K_thr (Edot_sp - Edot) / Edot_max
+               + I_thr + K_roll (1/cos(phi) - 1)          (integrator on the Edot error)
+    pitch = theta_trim + (Bdot_sp + K_p (Bdot_sp - Bdot)) / (V g) + I_pitch   (integrator on the Bdot error)
+
+Throttle moves the total energy, pitch trades height against speed. ruckig is not used: waypoints of a
+search keep one altitude, and the climb/sink clip with the energy time constant already gives smooth,
+rate-limited altitude and speed changes without a per-tick trajectory solve (which would cost more than the
+whole guidance step).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+G = 9.80665
+_HALF_PI = 0.5 * math.pi
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped into [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class L1Params:
+    period_s: float = 15.0  # ArduPilot default 17 s; a little tighter for the search legs
+    damping: float = 0.75
+    bank_max_rad: float = math.radians(40.0)
+    loiter_tau_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class LateralCommand:
+    lat_accel_mps2: float
+    bank_rad: float
+    crosstrack_m: float  # > 0: right of the track
+    l1_m: float
+
+
+def l1_distance_m(groundspeed_mps: float, p: L1Params = L1Params()) -> float:
+    return p.damping * p.period_s * max(groundspeed_mps, 1.0) / math.pi
+
+
+def bank_from_accel(a_lat_mps2: float, bank_max_rad: float) -> float:
+    b = math.atan(a_lat_mps2 / G)
+    return max(-bank_max_rad, min(bank_max_rad, b))
+
+
+def l1_track(prev_e: float, prev_n: float, next_e: float, next_n: float, pos_e: float, pos_n: float,
+             vel_e: float, vel_n: float, p: L1Params = L1Params()) -> LateralCommand:
+    """Follow the straight track prev -> next. Velocities are ground velocities (m/s)."""
+    vg = math.hypot(vel_e, vel_n)
+    vg_eff = max(vg, 1.0)
+    l1 = p.damping * p.period_s * vg_eff / math.pi
+    ab_e, ab_n = next_e - prev_e, next_n - prev_n
+    ab_len = math.hypot(ab_e, ab_n)
+    if ab_len < 1e-6:  # degenerate leg: steer at the point
+        ab_e, ab_n = next_e - pos_e, next_n - pos_n
+        ab_len = max(math.hypot(ab_e, ab_n), 1e-6)
+        prev_e, prev_n = pos_e, pos_n
+    ue, un = ab_e / ab_len, ab_n / ab_len
+    ae, an = pos_e - prev_e, pos_n - prev_n
+    xtrack = ae * un - an * ue  # cross(A->pos, AB): > 0 right of track
+    along = ae * ue + an * un
+    course = math.atan2(vel_e, vel_n) if vg > 0.1 else math.atan2(ue, un)
+    dist_a = math.hypot(ae, an)
+    if dist_a > l1 and along < 0.0 and along < -0.7071 * dist_a:
+        # behind the start and far: head for the start point first
+        eta = wrap_pi(math.atan2(-ae, -an) - course)
+    else:
+        s = max(-1.0, min(1.0, -xtrack / l1))
+        eta1 = max(-0.25 * math.pi, min(0.25 * math.pi, math.asin(s)))
+        eta2 = wrap_pi(math.atan2(ue, un) - course)
+        eta = eta1 + eta2
+    eta = max(-_HALF_PI, min(_HALF_PI, eta))
+    a = 4.0 * p.damping * p.damping * vg_eff * vg_eff * math.sin(eta) / l1
+    return LateralCommand(a, bank_from_accel(a, p.bank_max_rad), xtrack, l1)
+
+
+def l1_loiter(ctr_e: float, ctr_n: float, radius_m: float, direction: int, pos_e: float, pos_n: float,
+              vel_e: float, vel_n: float, p: L1Params = L1Params()) -> LateralCommand:
+    """Circle of radius_m about the centre; direction +1 clockwise (right turns), -1 anticlockwise."""
+    vg = max(math.hypot(vel_e, vel_n), 1.0)
+    l1 = p.damping * p.period_s * vg / math.pi
+    re, rn = pos_e - ctr_e, pos_n - ctr_n
+    d = math.hypot(re, rn)
+    if d < 1e-6:
+        re, rn, d = 0.0, 1.0, 1e-6
+    re, rn = re / d, rn / d
+    te, tn = (rn, -re) if direction > 0 else (-rn, re)  # tangent in the flying direction
+    err = d - radius_m  # > 0 outside
+    chi_d = math.atan2(te, tn) + direction * math.atan2(err, 0.5 * l1)
+    course = math.atan2(vel_e, vel_n)
+    a_ff = direction * vg * vg / max(d, 0.5 * radius_m) if err < l1 else 0.0
+    a = a_ff + vg * wrap_pi(chi_d - course) / p.loiter_tau_s
+    return LateralCommand(a, bank_from_accel(a, p.bank_max_rad), err, l1)
+
+
+# --- TECS ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TecsParams:
+    tau_h_s: float = 3.0  # height error -> climb rate demand (ArduPilot TECS_TIME_CONST 5 s)
+    tau_v_s: float = 5.0
+    climb_max_mps: float = 2.5  # this airframe: 2.6 m/s best climb at 18 m/s, 2 h variant
+    sink_max_mps: float = 2.5
+    accel_max_mps2: float = 1.0
+    thr_cruise: float = 0.776  # trimmed cruise throttle (overwritten from the trim)
+    thr_min: float = 0.0
+    thr_max: float = 1.0
+    edot_max: float = G * 2.5  # total-energy rate at full throttle above cruise, m^2/s^3
+    k_thr: float = 0.5
+    ki_thr: float = 0.05
+    k_roll_thr: float = 0.25  # extra throttle per (1/cos(phi) - 1): a 30 deg turn costs ~25 % more power
+    pitch_trim_rad: float = 0.0
+    k_pitch: float = 1.0
+    ki_pitch: float = 0.1
+    pitch_max_rad: float = math.radians(15.0)
+    pitch_min_rad: float = math.radians(-15.0)
+    k_roll_pitch: float = 0.06  # nose-up per (1/cos(phi) - 1), rad: the higher alpha of a banked turn
+
+
+@dataclass(frozen=True)
+class TecsState:
+    i_thr: float = 0.0
+    i_pitch: float = 0.0
+
+
+@dataclass(frozen=True)
+class TecsOutput:
+    throttle: float
+    pitch_rad: float
+    hdot_sp_mps: float
+    edot_err: float
+
+
+def tecs(h_sp_m: float, v_sp_mps: float, h_m: float, hdot_mps: float, v_mps: float, vdot_mps2: float,
+         roll_rad: float, dt_s: float, st: TecsState, p: TecsParams = TecsParams()) -> tuple[TecsOutput, TecsState]:
+    """One TECS step: throttle from the total energy rate error, pitch from the energy balance rate error."""
+    hdot_sp = max(-p.sink_max_mps, min(p.climb_max_mps, (h_sp_m - h_m) / p.tau_h_s))
+    vdot_sp = max(-p.accel_max_mps2, min(p.accel_max_mps2, (v_sp_mps - v_mps) / p.tau_v_s))
+    v = max(v_mps, 5.0)
+    edot_sp = G * hdot_sp + v * vdot_sp
+    edot = G * hdot_mps + v * vdot_mps2
+    bdot_sp = G * hdot_sp - v * vdot_sp
+    bdot = G * hdot_mps - v * vdot_mps2
+    e_err = (edot_sp - edot) / p.edot_max
+    turn = 1.0 / max(math.cos(roll_rad), 0.5) - 1.0
+    thr_ff = p.thr_cruise + edot_sp / p.edot_max * (p.thr_max - p.thr_cruise) + p.k_roll_thr * turn
+    thr_raw = thr_ff + p.k_thr * e_err + st.i_thr
+    i_thr = st.i_thr
+    if p.thr_min < thr_raw < p.thr_max or (thr_raw >= p.thr_max) == (e_err < 0):  # anti-windup
+        i_thr = max(-0.5, min(0.5, st.i_thr + p.ki_thr * e_err * dt_s))
+    thr = max(p.thr_min, min(p.thr_max, thr_raw))
+    b_err = (bdot_sp - bdot) / (v * G)
+    pitch_raw = (p.pitch_trim_rad + bdot_sp / (v * G) + p.k_pitch * b_err + st.i_pitch
+                 + p.k_roll_pitch * turn)
+    i_pitch = st.i_pitch
+    if p.pitch_min_rad < pitch_raw < p.pitch_max_rad or (pitch_raw >= p.pitch_max_rad) == (b_err < 0):
+        i_pitch = max(-0.2, min(0.2, st.i_pitch + p.ki_pitch * b_err * dt_s))
+    pitch = max(p.pitch_min_rad, min(p.pitch_max_rad, pitch_raw))
+    return TecsOutput(thr, pitch, hdot_sp, e_err), TecsState(i_thr, i_pitch)

@@ -1,0 +1,144 @@
+"""Navigator: the mission (waypoint list), waypoint acceptance, loiter, return to launch.
+
+Acceptance follows ArduPlane (AP_L1_Control::turn_distance and ArduPlane verify_nav_wp): a waypoint is
+reached
+
+  * within its acceptance radius: the waypoint's own `acceptance_m`, else
+        r = min(WP_RADIUS, L1) * min(1, turn_angle / 90 deg),   WP_RADIUS = 90 m by default,
+    where turn_angle is the change of course onto the next leg (a straight pass-through is accepted
+    only close to the point; the last waypoint counts as a 90 deg turn); or
+  * on crossing the line through the waypoint perpendicular to the leg (so a missed radius never makes
+    the aircraft turn back).
+
+A waypoint with `loiter_s` > 0 is circled for that long before the next leg. When the list is done the
+aircraft circles the last waypoint. RTL flies a track from where it was ordered to home, then circles
+home. The navigator holds the mission state; its output is a frozen `NavSetpoint` for guidance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+WP_RADIUS_M = 90.0  # ArduPlane WP_RADIUS default
+LOITER_RADIUS_M = 80.0  # a 25 deg bank circle at 18 m/s is 71 m
+
+
+@dataclass(frozen=True)
+class NavSetpoint:
+    kind: str  # "track" or "loiter"
+    prev_e: float
+    prev_n: float
+    next_e: float  # track target, or loiter centre
+    next_n: float
+    alt_m: float
+    radius_m: float = LOITER_RADIUS_M
+    direction: int = 1  # loiter: +1 clockwise
+
+
+def turn_distance_m(wp_radius_m: float, l1_m: float, turn_angle_rad: float) -> float:
+    """ArduPlane's acceptance distance for a waypoint followed by a turn of turn_angle_rad."""
+    d90 = min(wp_radius_m, l1_m)
+    a = abs(turn_angle_rad)
+    return d90 if a >= 0.5 * math.pi else d90 * a / (0.5 * math.pi)
+
+
+def passed_line(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n) -> bool:
+    """True once pos is beyond the line through wp perpendicular to the leg prev -> wp."""
+    le, ln = wp_e - prev_e, wp_n - prev_n
+    if le * le + ln * ln < 1e-6:
+        return False
+    return (pos_e - wp_e) * le + (pos_n - wp_n) * ln > 0.0
+
+
+class Navigator:
+    def __init__(self, altitude_m: float, home_e: float = 0.0, home_n: float = 0.0,
+                 loiter_radius_m: float = LOITER_RADIUS_M, wp_radius_m: float = WP_RADIUS_M):
+        self.altitude_m = altitude_m
+        self.home = (home_e, home_n)
+        self.loiter_radius_m = loiter_radius_m
+        self.wp_radius_m = wp_radius_m
+        self.waypoints: list = []
+        self.index = 0
+        self.prev = (home_e, home_n)
+        self.loiter_until_s: float | None = None
+        self.rtl = False
+        self.loiter_centre: tuple[float, float] | None = None  # set when circling (done, RTL, loiter_s)
+
+    # -- commands -----------------------------------------------------------------------------------
+    def set_mission(self, waypoints, pos_e: float, pos_n: float) -> None:
+        self.waypoints = list(waypoints)
+        self.index = 0
+        self.prev = (pos_e, pos_n)
+        self.loiter_until_s = None
+        self.loiter_centre = None if self.waypoints else (pos_e, pos_n)
+
+    def return_to_launch(self, pos_e: float, pos_n: float) -> None:
+        if not self.rtl:
+            self.rtl = True
+            self.prev = (pos_e, pos_n)
+            self.loiter_centre = None
+
+    @property
+    def complete(self) -> bool:
+        return self.index >= len(self.waypoints)
+
+    @property
+    def waypoints_left(self) -> int:
+        return max(0, len(self.waypoints) - self.index)
+
+    def home_distance_m(self, pos_e: float, pos_n: float) -> float:
+        return math.hypot(pos_e - self.home[0], pos_n - self.home[1])
+
+    # -- per guidance tick -------------------------------------------------------------------------
+    def _alt(self, wp) -> float:
+        return self.altitude_m if wp is None or wp.alt_m is None else float(wp.alt_m)
+
+    def _loiter(self, centre, alt) -> NavSetpoint:
+        return NavSetpoint("loiter", centre[0], centre[1], centre[0], centre[1], alt, self.loiter_radius_m, 1)
+
+    def update(self, pos_e: float, pos_n: float, t_s: float, l1_m: float) -> tuple[NavSetpoint, int]:
+        """The setpoint for this tick and how many waypoints were reached in it."""
+        if self.rtl:
+            h = self.home
+            if self.loiter_centre is None and (math.hypot(pos_e - h[0], pos_n - h[1]) < self.loiter_radius_m
+                                               or passed_line(*self.prev, *h, pos_e, pos_n)):
+                self.loiter_centre = h
+            if self.loiter_centre is not None:
+                return self._loiter(h, self.altitude_m), 0
+            return NavSetpoint("track", self.prev[0], self.prev[1], h[0], h[1], self.altitude_m), 0
+        reached = 0
+        while not self.complete:
+            wp = self.waypoints[self.index]
+            if self.loiter_until_s is not None:  # circling a loiter_s waypoint
+                if t_s < self.loiter_until_s:
+                    return self._loiter((wp.east_m, wp.north_m), self._alt(wp)), reached
+                self.loiter_until_s = None
+                self.prev = (wp.east_m, wp.north_m)
+                self.index += 1
+                continue
+            dist = math.hypot(pos_e - wp.east_m, pos_n - wp.north_m)
+            if wp.acceptance_m is not None:
+                radius = float(wp.acceptance_m)
+            elif self.index + 1 < len(self.waypoints):
+                nxt = self.waypoints[self.index + 1]
+                a_in = math.atan2(wp.east_m - self.prev[0], wp.north_m - self.prev[1])
+                a_out = math.atan2(nxt.east_m - wp.east_m, nxt.north_m - wp.north_m)
+                turn = (a_out - a_in + math.pi) % (2 * math.pi) - math.pi
+                radius = max(5.0, turn_distance_m(self.wp_radius_m, l1_m, turn))
+            else:
+                radius = turn_distance_m(self.wp_radius_m, l1_m, math.pi)
+            if dist <= radius or passed_line(*self.prev, wp.east_m, wp.north_m, pos_e, pos_n):
+                reached += 1
+                if wp.loiter_s > 0:
+                    self.loiter_until_s = t_s + wp.loiter_s
+                    continue
+                self.prev = (wp.east_m, wp.north_m)
+                self.index += 1
+                continue
+            return NavSetpoint("track", self.prev[0], self.prev[1], wp.east_m, wp.north_m, self._alt(wp)), reached
+        if self.loiter_centre is None:
+            last = self.waypoints[-1] if self.waypoints else None
+            self.loiter_centre = (last.east_m, last.north_m) if last is not None else (pos_e, pos_n)
+        alt = self._alt(self.waypoints[-1]) if self.waypoints else self.altitude_m
+        return self._loiter(self.loiter_centre, alt), reached

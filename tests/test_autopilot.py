@@ -1,0 +1,167 @@
+"""The autopilot's pure parts against closed forms: L1, loiter, TECS, acceptance, energy, failsafes, filter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.autopilot import NavState, commander as cmd, estimator as est, guidance as gd, navigator as nav
+from cosim.flight import aircraft as ac
+from cosim.flight import energy
+from planners.base import Waypoint
+
+V = 18.0
+
+
+def test_l1_right_of_track_commands_left_turn():
+    # track due north along x = 0; aircraft 20 m east (right), flying north
+    c = gd.l1_track(0, 0, 0, 1000, 20.0, 100.0, 0.0, V)
+    assert c.crosstrack_m == pytest.approx(20.0)
+    assert c.bank_rad < -0.05
+    c = gd.l1_track(0, 0, 0, 1000, -20.0, 100.0, 0.0, V)
+    assert c.bank_rad > 0.05
+
+
+def test_l1_on_track_commands_no_bank_also_crabbing_in_crosswind():
+    c = gd.l1_track(0, 0, 0, 1000, 0.0, 100.0, 0.0, V)
+    assert abs(c.bank_rad) < 1e-9
+    # 12 m/s wind from the west: the air points the nose upwind, but the ground velocity is on the track
+    vg = math.sqrt(V ** 2 - 12.0 ** 2)
+    c = gd.l1_track(0, 0, 0, 1000, 0.0, 100.0, 0.0, vg)
+    assert abs(c.bank_rad) < 1e-9
+
+
+def test_l1_lateral_acceleration_closed_form():
+    p = gd.L1Params()
+    l1 = p.damping * p.period_s * V / math.pi
+    # on the track line, course 10 deg off to the right: eta = -10 deg
+    ve, vn = V * math.sin(math.radians(10)), V * math.cos(math.radians(10))
+    c = gd.l1_track(0, 0, 0, 1000, 0.0, 100.0, ve, vn, p)
+    expect = 4 * p.damping ** 2 * V ** 2 * math.sin(math.radians(-10)) / l1
+    assert c.lat_accel_mps2 == pytest.approx(expect, rel=1e-9)
+    assert c.bank_rad == pytest.approx(math.atan(expect / gd.G), rel=1e-9)
+
+
+def test_l1_bank_is_limited():
+    p = gd.L1Params(bank_max_rad=math.radians(40))
+    c = gd.l1_track(0, 0, 0, 1000, 0.0, 100.0, 0.0, -V, p)  # flying the wrong way
+    assert abs(c.bank_rad) == pytest.approx(math.radians(40))
+
+
+def test_loiter_on_circle_flies_centripetal_acceleration():
+    r = 100.0
+    # on the circle, north of the centre, flying east = clockwise
+    c = gd.l1_loiter(0, 0, r, 1, 0.0, r, V, 0.0)
+    assert c.lat_accel_mps2 == pytest.approx(V * V / r, rel=1e-6)
+    c = gd.l1_loiter(0, 0, r, -1, 0.0, r, -V, 0.0)
+    assert c.lat_accel_mps2 == pytest.approx(-V * V / r, rel=1e-6)
+    # far outside, flying away: turns back (towards the centre) hard
+    c = gd.l1_loiter(0, 0, r, 1, 0.0, 2000.0, 0.0, V)
+    assert abs(c.bank_rad) > math.radians(30)
+
+
+def test_tecs_throttle_rises_below_the_altitude_setpoint():
+    p = gd.TecsParams()
+    level, _ = gd.tecs(100.0, V, 100.0, 0.0, V, 0.0, 0.0, 0.05, gd.TecsState(), p)
+    low, _ = gd.tecs(100.0, V, 80.0, 0.0, V, 0.0, 0.0, 0.05, gd.TecsState(), p)
+    high, _ = gd.tecs(100.0, V, 120.0, 0.0, V, 0.0, 0.0, 0.05, gd.TecsState(), p)
+    assert level.throttle == pytest.approx(p.thr_cruise)
+    assert low.throttle > level.throttle > high.throttle
+    assert low.pitch_rad > level.pitch_rad > high.pitch_rad
+    assert low.hdot_sp_mps == pytest.approx(p.climb_max_mps)  # 20 m / 5 s = 4 m/s, clipped to 2.5
+
+
+def test_tecs_slow_trades_pitch_down_and_adds_throttle():
+    p = gd.TecsParams()
+    slow, _ = gd.tecs(100.0, V, 100.0, 0.0, V - 3.0, 0.0, 0.0, 0.05, gd.TecsState(), p)
+    level, _ = gd.tecs(100.0, V, 100.0, 0.0, V, 0.0, 0.0, 0.05, gd.TecsState(), p)
+    assert slow.throttle > level.throttle and slow.pitch_rad < level.pitch_rad
+
+
+def test_turn_distance_scales_with_turn_angle():
+    assert nav.turn_distance_m(90.0, 60.0, math.pi) == 60.0
+    assert nav.turn_distance_m(90.0, 200.0, math.pi / 2) == 90.0
+    assert nav.turn_distance_m(90.0, 60.0, math.pi / 4) == pytest.approx(30.0)
+    assert nav.turn_distance_m(90.0, 60.0, 0.0) == 0.0
+
+
+def test_navigator_acceptance_radius_line_crossing_and_loiter_at_end():
+    n = nav.Navigator(100.0)
+    n.set_mission([Waypoint(0, 1000), Waypoint(1000, 1000)], 0.0, 0.0)  # a 90 deg turn at the first
+    sp, r = n.update(0.0, 500.0, 0.0, 60.0)
+    assert (sp.kind, sp.next_e, sp.next_n, r) == ("track", 0, 1000, 0)
+    sp, r = n.update(0.0, 945.0, 1.0, 60.0)  # 55 m short: within min(90, L1 = 60)
+    assert r == 1 and (sp.next_e, sp.next_n) == (1000, 1000) and (sp.prev_e, sp.prev_n) == (0, 1000)
+    sp, r = n.update(1001.0, 1300.0, 2.0, 60.0)  # far off to the side but past the perpendicular line
+    assert r == 1 and n.complete
+    assert sp.kind == "loiter" and (sp.next_e, sp.next_n) == (1000, 1000)
+
+
+def test_navigator_straight_pass_through_needs_to_be_close():
+    n = nav.Navigator(100.0)
+    n.set_mission([Waypoint(0, 1000), Waypoint(0, 2000)], 0.0, 0.0)
+    _, r = n.update(30.0, 960.0, 0.0, 60.0)  # straight on: acceptance shrinks to the 5 m floor
+    assert r == 0
+    _, r = n.update(30.0, 1000.5, 0.0, 60.0)
+    assert r == 1
+
+
+def test_navigator_rtl_then_loiter_over_home():
+    n = nav.Navigator(100.0, 0.0, 0.0, loiter_radius_m=80.0)
+    n.set_mission([Waypoint(5000, 5000)], 3000.0, 0.0)
+    n.return_to_launch(3000.0, 0.0)
+    sp, _ = n.update(3000.0, 0.0, 0.0, 60.0)
+    assert sp.kind == "track" and (sp.next_e, sp.next_n) == (0.0, 0.0)
+    sp, _ = n.update(50.0, 0.0, 1.0, 60.0)
+    assert sp.kind == "loiter" and n.loiter_centre == (0.0, 0.0)
+
+
+def test_groundspeed_and_energy_home_closed_forms():
+    assert energy.groundspeed_along(18.0, 0.0, -6.0, 0.0) == pytest.approx(12.0)  # headwind 6 flying north
+    assert energy.groundspeed_along(18.0, 10.0, 0.0, 0.0) == pytest.approx(math.sqrt(18 ** 2 - 10 ** 2))
+    assert energy.groundspeed_along(18.0, 20.0, 0.0, 0.0) == 0.0
+    # 9 km home (south) into a 6 m/s southerly... wind towards north: groundspeed 12, 750 s at 300 W
+    e = energy.energy_to_home_wh(0.0, 9000.0, 0.0, 0.0, 18.0, 0.0, 6.0, 300.0)
+    assert e == pytest.approx(300.0 * 750.0 / 3600.0)
+    assert math.isinf(energy.energy_to_home_wh(0.0, 9000.0, 0.0, 0.0, 18.0, 0.0, 19.0, 300.0))
+    b = ac.BATTERIES[1]
+    assert energy.rtl_due(b.reserve_wh + 10.0, 10.0 / (1 + energy.RTL_MARGIN), b)
+    assert not energy.rtl_due(b.reserve_wh + 10.5, 10.0 / (1 + energy.RTL_MARGIN), b)
+    assert energy.integrate_wh(100.0, 360.0, 10.0) == pytest.approx(99.0)
+
+
+def test_failure_checks():
+    ok = cmd.Health(100.0, False, 0.05, 0.1, True)
+    assert cmd.check_failure(ok, cmd.FailureTimers(), 0.05)[0] is None
+    assert cmd.check_failure(cmd.Health(100.0, True, 0.05, 0.0, True), cmd.FailureTimers(), 0.05)[0] == "sea impact"
+    assert cmd.check_failure(cmd.Health(-0.1, False, 0.05, 0.0, True), cmd.FailureTimers(), 0.05)[0] == "sea impact"
+    assert cmd.check_failure(ok.__class__(100.0, False, 0.0, 0.0, False), cmd.FailureTimers(), 0.05)[0] \
+        == "non-finite state"
+    stalled = cmd.Health(100.0, False, math.radians(25), 0.0, True)
+    t = cmd.FailureTimers()
+    for _ in range(39):  # 1.95 s: not yet
+        reason, t = cmd.check_failure(stalled, t, 0.05)
+        assert reason is None
+    reason, t = cmd.check_failure(stalled, t, 0.1)  # 2.05 s
+    assert reason.startswith("stall/spin")
+    assert cmd.outside_area(1001.0, 0.0, 0.0, 0.0, 1000.0) and not cmd.outside_area(999.0, -999.0, 0, 0, 1000.0)
+
+
+def test_kalman_estimator_tracks_a_constant_velocity_truth():
+    rng = np.random.default_rng(4)
+    f = est.make("kalman", rng, 0.05)
+    errs = []
+    for k in range(600):
+        t = k * 0.05
+        truth = NavState(t, 5.0 * t, 17.0 * t, 100.0, 5.0, 17.0, 0.0, 18.0, 0.0, 0.05, 0.3)
+        s = f.update(truth, (0.0, 0.0, 0.0))
+        if t > 10:
+            errs.append((s.east_m - truth.east_m, s.north_m - truth.north_m, s.alt_m - truth.alt_m))
+    e = np.array(errs)
+    rms = np.sqrt(np.mean(e ** 2, axis=0))
+    assert rms[0] < 1.5 and rms[1] < 1.5 and rms[2] < 0.6  # below the raw GPS sigma (1.5 m, 3 m)
+    assert est.make("truth", None, 0.05).update(truth, None) is truth
+    with pytest.raises(ValueError, match="available: truth, kalman"):
+        est.make("ekf", rng, 0.05)

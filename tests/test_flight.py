@@ -1,0 +1,223 @@
+"""The flying models (JSBSim 6-DOF and point-mass) through the autopilot, against closed forms."""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime, timezone
+
+import numpy as np
+import pytest
+
+from cosim.flight import aircraft as ac
+from cosim.flight.jsbsim import JSBSimFlight, square_footprint
+from cosim.flight.pointmass import PointMassFlight
+from cosim.forcing import ConstantVector, ForcingSource, log_wind_factor
+from cosim.geo import LocalFrame
+from planners.base import Waypoint
+
+FRAME = LocalFrame(53.72, 7.19)
+T0 = datetime(2024, 6, 1, 12, tzinfo=timezone.utc)
+V = 18.0
+H = 100.0
+
+
+def wind_at_100m(east_mps: float, north_mps: float) -> ForcingSource:
+    """A constant wind whose value at 100 m (after the log law) is (east, north)."""
+    k = float(log_wind_factor(H))
+    return ForcingSource(ConstantVector(0.0, 0.0), ConstantVector(east_mps / k, north_mps / k))
+
+
+def fly(model, seconds: float) -> list:
+    frames = []
+    for _ in range(int(seconds * 2)):
+        f = model.step()
+        if f is None:
+            break
+        frames.append(f)
+    return frames
+
+
+def jsb(**kw):
+    args = dict(frame=FRAME, start_time=T0, forcing=None, airspeed_mps=V, altitude_m=H, endurance_s=7200.0,
+                footprint_fn=square_footprint(100.0), rng=np.random.default_rng(7))
+    args.update(kw)
+    return JSBSimFlight(**args)
+
+
+def circle_radius(e, n) -> float:
+    a = np.c_[2 * e, 2 * n, np.ones_like(e)]
+    c = np.linalg.lstsq(a, e ** 2 + n ** 2, rcond=None)[0]
+    return float(math.sqrt(c[2] + c[0] ** 2 + c[1] ** 2))
+
+
+def test_coordinated_turn_at_30_deg_has_the_closed_form_radius():
+    m = jsb()
+    m.set_waypoints([Waypoint(0.0, 50_000.0)])
+    m.roll_override_rad = math.radians(30.0)
+    frames = fly(m, 80.0)[40:]  # after 20 s of roll-in and settling: ~2 turns
+    e = np.array([f.east_m for f in frames])
+    n = np.array([f.north_m for f in frames])
+    vg = np.mean([f.groundspeed_mps for f in frames])
+    bank = np.mean([f.roll_rad for f in frames])
+    assert bank == pytest.approx(math.radians(30.0), abs=math.radians(0.5))
+    r_closed = vg ** 2 / (ac.G0 * math.tan(math.radians(30.0)))
+    assert circle_radius(e, n) == pytest.approx(r_closed, rel=0.05)
+    assert max(abs(f.alt_m - H) for f in frames) < 5.0
+
+
+def test_straight_leg_in_10_mps_crosswind_with_light_turbulence_holds_track_and_height():
+    m = jsb(forcing=wind_at_100m(10.0, 0.0), turbulence="light")  # wind towards east, track north
+    m.set_waypoints([Waypoint(0.0, 4000.0)])
+    frames = [f for f in fly(m, 200.0) if f.t_s > 20.0]  # after capture
+    assert len(frames) > 300
+    xtrack = np.array([f.east_m for f in frames])
+    assert math.sqrt(np.mean(xtrack ** 2)) < 10.0
+    assert max(abs(f.alt_m - H) for f in frames) <= 5.0
+    # ground speed along the track from the wind triangle
+    vg = np.mean([f.groundspeed_mps for f in frames])
+    assert vg == pytest.approx(math.sqrt(V ** 2 - 10.0 ** 2), abs=1.0)
+
+
+def test_strong_crosswind_12_mps_is_held():
+    m = jsb(forcing=wind_at_100m(-12.0, 0.0))
+    m.set_waypoints([Waypoint(0.0, 3000.0)])
+    frames = [f for f in fly(m, 150.0) if f.t_s > 20.0]
+    assert max(abs(f.east_m) for f in frames) < 10.0
+
+
+def test_endurance_at_cruise_matches_the_battery_prediction():
+    """Loiter a wide circle over home (bank ~5 deg, near-cruise power) until the energy failsafe."""
+    b = ac.battery_for_endurance(3600.0)
+    m = jsb(endurance_s=3600.0, loiter_radius_m=400.0)
+    m.set_waypoints([Waypoint(0.0, 0.0, loiter_s=1e9)])
+    t_rtl = None
+    while True:
+        f = m.step()
+        if f is None:
+            break
+        if t_rtl is None and f.mode == "RTL":
+            t_rtl = f.t_s
+    assert m.exhausted and m.failure is None
+    assert m.end_reason == "energy reserve: returned home"
+    t_rtl = m.t_s if t_rtl is None else t_rtl  # already over home: RTL and arrival in the same tick
+    print(f"time to reserve {t_rtl:.0f} s, predicted {b.endurance_h * 3600:.0f} s")
+    assert t_rtl == pytest.approx(b.endurance_h * 3600.0, rel=0.10)
+    # what the pack gives at the power actually drawn: the failsafe fires at reserve + margin x E_home
+    assert m.energy_left_wh >= b.reserve_wh
+
+
+def test_battery_limited_search_returns_home_with_the_reserve():
+    b = ac.battery_for_endurance(3600.0)
+    m = jsb(endurance_s=3600.0)
+    m.energy_left_wh = b.reserve_wh + 45.0  # most of the pack already spent: ~9 min of flying left
+    legs = [Waypoint(e, n) for e, n in ((0, 3000), (300, 3000), (300, 6000), (600, 6000), (600, 9000))]
+    m.set_waypoints(legs)
+    frames = fly(m, 3600.0)
+    assert m.exhausted and m.failure is None
+    assert m.end_reason == "energy reserve: returned home"
+    assert any(f.mode == "RTL" for f in frames)
+    last = frames[-1]
+    assert math.hypot(last.east_m, last.north_m) < 2 * 80.0  # circling home
+    assert m.energy_left_wh >= b.reserve_wh
+    assert m.step() is None  # stays ended
+    m.set_waypoints(legs)  # RTL ignores new missions
+    assert m.step() is None
+
+
+def test_leaving_the_area_triggers_rtl():
+    m = jsb(area_half_size_m=500.0)
+    m.set_waypoints([Waypoint(0.0, 3000.0)])
+    frames = fly(m, 120.0)
+    assert any(f.mode == "RTL" for f in frames)
+    assert max(f.north_m for f in frames) < 800.0
+
+
+def test_forced_dive_into_the_sea_ends_with_failure_not_exception():
+    m = jsb()
+    m.set_waypoints([Waypoint(0.0, 5000.0)])
+    fly(m, 2.0)
+    ac.put(m.fdm, "ap/enabled", 0.0)  # hand the surfaces back and push
+    ac.put(m.fdm, ac.ELEVATOR_CMD, 0.3)
+    frames = fly(m, 60.0)
+    assert m.failure == "sea impact"
+    assert m.exhausted and m.step() is None
+    assert frames and frames[-1].alt_m < 30.0
+
+
+def test_mission_complete_returns_none_once_then_loiters():
+    m = jsb()
+    m.set_waypoints([Waypoint(0.0, 400.0)])
+    frames = fly(m, 60.0)
+    assert sum(f.reached for f in frames) == 1
+    assert m.step() is not None  # no new waypoints: circles the last one
+    more = fly(m, 60.0)
+    assert len(more) == 120 and all(f.mode == "LOITER" for f in more)
+    assert max(math.hypot(f.east_m, f.north_m - 400.0) for f in more[40:]) < 80.0 * 1.3
+
+
+def test_same_seed_same_track_bit_identical():
+    runs = []
+    for _ in range(2):
+        m = jsb(forcing=wind_at_100m(6.0, -3.0), turbulence="moderate", rng=np.random.default_rng(42))
+        m.set_waypoints([Waypoint(500.0, 1500.0), Waypoint(-500.0, 2000.0)])
+        runs.append(fly(m, 90.0))
+    assert len(runs[0]) == len(runs[1]) > 100
+    assert runs[0] == runs[1]
+    m = jsb(forcing=wind_at_100m(6.0, -3.0), turbulence="moderate", rng=np.random.default_rng(43))
+    m.set_waypoints([Waypoint(500.0, 1500.0), Waypoint(-500.0, 2000.0)])
+    assert fly(m, 90.0) != runs[0]  # the seed matters
+
+
+def test_pointmass_and_jsbsim_agree_on_a_long_straight_leg():
+    wind = wind_at_100m(5.0, 3.0)
+    wps = [Waypoint(0.0, 6000.0)]
+    out = []
+    for cls in (JSBSimFlight, PointMassFlight):
+        m = cls(FRAME, T0, wind, V, H, 7200.0, square_footprint(100.0), np.random.default_rng(1))
+        m.set_waypoints(wps)
+        out.append(fly(m, 300.0))
+    j, p = out
+    n = min(len(j), len(p))
+    d_along = abs(j[n - 1].north_m - p[n - 1].north_m)
+    dist_km = j[n - 1].north_m / 1000.0
+    assert dist_km > 4.0
+    assert d_along / dist_km < 3.0  # metres per kilometre
+    assert max(abs(a.east_m - b.east_m) for a, b in zip(j[40:n], p[40:n])) < 3.0
+
+
+def test_pointmass_turns_and_runs_out_of_energy():
+    m = PointMassFlight(FRAME, T0, None, V, H, 3600.0, square_footprint(100.0), np.random.default_rng(1))
+    m.set_waypoints([Waypoint(0.0, 50_000.0)])
+    m.roll_override_rad = math.radians(30.0)
+    frames = fly(m, 80.0)[40:]
+    r = circle_radius(np.array([f.east_m for f in frames]), np.array([f.north_m for f in frames]))
+    assert r == pytest.approx(V ** 2 / (ac.G0 * math.tan(math.radians(30.0))), rel=0.01)
+    m.roll_override_rad = None
+    b = m.battery
+    m.energy_left_wh = b.reserve_wh + 20.0
+    fly(m, 3600.0)
+    assert m.end_reason == "energy reserve: returned home" and m.energy_left_wh >= b.reserve_wh
+
+
+def test_bad_arguments_name_the_allowed_values():
+    with pytest.raises(ValueError, match="allowed: off, light, moderate, severe"):
+        jsb(turbulence="strong")
+    with pytest.raises(ValueError, match="must divide"):
+        jsb(guidance_hz=50)
+    with pytest.raises(ValueError, match="allowed: air"):
+        jsb(start="runway")
+
+
+def test_flies_on_the_kalman_estimate_and_turbulence_levels_differ():
+    def leg(**kw):
+        m = jsb(forcing=wind_at_100m(10.0, 0.0), **kw)
+        m.set_waypoints([Waypoint(0.0, 3000.0)])
+        fr = [f for f in fly(m, 150.0) if f.t_s > 20.0]
+        return (math.sqrt(np.mean([f.east_m ** 2 for f in fr])),
+                math.sqrt(np.mean([(f.alt_m - H) ** 2 for f in fr])))
+
+    xt, _ = leg(turbulence="light", estimator="kalman")
+    assert xt < 10.0
+    _, h_light = leg(turbulence="light")
+    _, h_severe = leg(turbulence="severe")
+    assert h_severe > 1.5 * h_light
