@@ -15,7 +15,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from cosim import drift as _drift
 from cosim import loop
 from cosim.metrics import format_table, paper_table
-from cosim.scenario import Scenario
+from cosim.scenario import Scenario, ScenarioError
 
 
 def run_instance(scenario: Scenario, seed: int, planner_names: list[str], flight: str = "grid") -> list[dict]:
@@ -24,6 +24,8 @@ def run_instance(scenario: Scenario, seed: int, planner_names: list[str], flight
     try:
         instance = _drift.make_instance(scenario, seed)
         result = _drift.drift(instance)
+    except ScenarioError:
+        raise  # bad input stops the campaign with its one clear message, not a row per seed
     except Exception as exc:  # the whole instance fails: record it for every planner
         reason = f"drift failed: {type(exc).__name__}: {exc}"
         return [{"scenario": scenario.name, "seed": seed, "planner": p, "flight": flight, "status": "failed",
@@ -39,6 +41,14 @@ def run_instance(scenario: Scenario, seed: int, planner_names: list[str], flight
                          "status": "failed", "reason": f"{type(exc).__name__}: {exc}",
                          "traceback": traceback.format_exc(limit=5)})
     return rows
+
+
+def check_inputs(scenario: Scenario, seed: int) -> None:
+    """Fail fast on bad input before any worker starts: forcing files, their coverage, target placement."""
+    from cosim import forcing as _forcing
+
+    instance = _drift.make_instance(scenario, seed)
+    _drift.check_coverage(instance, _forcing.build(scenario))
 
 
 def _preload() -> None:

@@ -56,15 +56,10 @@ def _load(path: str):
 
 
 def _check_planners(names: list[str], scenario) -> None:
-    import planners
+    from cosim.scenario import make_planner
 
     for name in names:
-        try:
-            planners.make(name, scenario.search.planner_options(name))
-        except planners.UnknownPlanner as exc:
-            raise UsageError(f"--planner(s): {exc}") from None
-        except planners.PlannerOptionError as exc:
-            raise ScenarioError(scenario.source, f"search.options.{name}.{exc.key}", exc.message) from None
+        make_planner(scenario, name, key="--planner(s)")
 
 
 def _check_flight(flight: str) -> None:
@@ -125,6 +120,7 @@ def cmd_campaign(args) -> int:
     _check_flight(args.flight)
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: must be at least 1")
+    campaign.check_inputs(sc, args.seed)
     t0 = time.perf_counter()
     rows = campaign.run_campaign(sc, args.runs, names, seed=args.seed, workers=args.workers, flight=args.flight,
                                  progress=not args.no_progress)

@@ -20,6 +20,7 @@ import os
 import tempfile
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from datetime import timedelta
 from pathlib import Path
 
@@ -70,7 +71,7 @@ class Instance:
     seed: int
     targets_latlon: tuple[tuple[float, float], ...]
 
-    @property
+    @cached_property
     def frame(self) -> LocalFrame:
         return LocalFrame(self.scenario.takeoff.lat_deg, self.scenario.takeoff.lon_deg)
 
@@ -143,7 +144,8 @@ class DriftResult:
     north_m: list[np.ndarray]
     truth_east_m: list[np.ndarray]
     truth_north_m: list[np.ndarray]
-    wall_time_s: float = 0.0
+    wall_time_s: float = 0.0  # of the OpenDrift run that made it (one-off import excluded)
+    cached: bool = False  # True when this run got it from the cache
 
     @property
     def n_targets(self) -> int:
@@ -216,7 +218,7 @@ def _forward_fill(a: np.ndarray) -> np.ndarray:
 _REACH_SPEED_MPS = 1.0
 
 
-def _check_coverage(instance: Instance, source) -> None:
+def check_coverage(instance: Instance, source) -> None:
     from cosim import forcing as _forcing
 
     sc = instance.scenario
@@ -243,14 +245,14 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
     d = sc.drift
     time_step_s = d.time_step_s if time_step_s is None else time_step_s
     output_step_s = d.output_step_s if output_step_s is None else output_step_s
-    t0 = _time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         from opendrift.models.leeway import Leeway
+    t0 = _time.perf_counter()  # after the one-off import: the figure is the drift itself
 
     source = forcing or _forcing.build(sc)
     if forcing is None:
-        _check_coverage(instance, source)
+        check_coverage(instance, source)
     rng = stream(instance.seed, "drift")
     od_seed = int(rng.integers(0, 2**31 - 1))
     saved_state = np.random.get_state()
@@ -307,9 +309,12 @@ def cache_key(instance: Instance) -> str:
     for f in sc.forcing_files():
         st = f.stat() if f.exists() else None
         files.append([str(f.resolve()), st.st_size if st else None, st.st_mtime_ns if st else None])
+    from importlib.metadata import version
+
     payload = {
         "layout": _CACHE_LAYOUT,
         "version": __version__,
+        "opendrift": version("opendrift"),
         "seed": instance.seed,
         "targets_latlon": instance.targets_latlon,
         "start_time": sc.start_time.isoformat(),
@@ -331,12 +336,14 @@ def drift(instance: Instance, use_cache: bool = True) -> DriftResult:
     """The instance's drift, from memory, the disk cache, or a fresh OpenDrift run (then cached)."""
     key = cache_key(instance)
     if use_cache and key in _MEMORY:
+        _MEMORY[key].cached = True
         return _MEMORY[key]
     path = cache_dir() / f"{key}.npz"
     result = None
     if use_cache and path.is_file():
         try:
             result = DriftResult.load(path)
+            result.cached = True
         except Exception:  # a damaged cache file is rebuilt, never trusted
             result = None
     if result is None:

@@ -15,14 +15,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import planners
 from cosim import drift as _drift
 from cosim.belief import Belief
 from cosim.flight import FLIGHT_MODELS, Frame, make as make_flight
 from cosim.geo import CellGrid
 from cosim.mission import merge_legs
 from cosim.metrics import RunMetrics, cookie_cutter_bound
-from cosim.scenario import Scenario, ScenarioError
+from cosim.scenario import Scenario, ScenarioError, make_planner
 from cosim.sensor import Camera, Detector, Pose as CameraPose, frame_coverage
 from planners.base import Limits, Plan, TargetView, VehicleState, View, Waypoint
 
@@ -80,7 +79,8 @@ class RunResult:
             "sim_time_s": round(self.sim_time_s, 3),
             "wall_time_s": round(self.wall_time_s, 3),
             "planner_wall_s": round(self.planner_wall_s, 4),
-            "drift_wall_s": round(self.drift.wall_time_s, 3),
+            "drift_wall_s": 0.0 if self.drift.cached else round(self.drift.wall_time_s, 3),
+            "drift_cached": self.drift.cached,
             "plans": self.plans,
             "targets_reported_latlon": [list(p) for p in self.instance.targets_latlon],
             "finds": [{"target": f.target, "t_s": round(f.t_s, 2),
@@ -138,12 +138,7 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     if flight not in FLIGHT_MODELS:
         raise ScenarioError(scenario.source, "search.flight",
                             f"unknown flight model '{flight}'; available: {', '.join(FLIGHT_MODELS)}")
-    try:
-        plan_obj = planners.make(planner, scenario.search.planner_options(planner))
-    except planners.UnknownPlanner as exc:
-        raise ScenarioError(scenario.source, "search.planner", str(exc)) from None
-    except planners.PlannerOptionError as exc:
-        raise ScenarioError(scenario.source, f"search.options.{planner}.{exc.key}", exc.message) from None
+    plan_obj = make_planner(scenario, planner)
     instance = instance or _drift.make_instance(scenario, seed)
     result = drift_result or _drift.drift(instance)
 
@@ -161,8 +156,7 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     n_targets = instance.n_targets
     belief = Belief([sc.targets.particles] * n_targets)
     finds: list[Find] = []
-    first_contact: list[float | None] = [None] * n_targets
-    search_end: list[float | None] = [None] * n_targets
+    on_scene = [0.0] * n_targets
     area_on_scene = [0.0] * n_targets
     track: list[tuple] = []
     pos_curve: list[tuple[float, float]] = [(0.0, 0.0)]
@@ -170,21 +164,21 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     n_plans = 0
     labels: list[tuple[float, str]] = []
 
-    def sense(frame: Frame) -> bool:
+    def sense(frame: Frame, frame_dt_s: float) -> bool:
         """Apply one frame to the belief and the truth; True if something was found."""
         found_now = False
         for k in belief.active():
             e, n = result.positions(k, frame.t_s)
             inside = frame.footprint.contains(e, n)
-            if first_contact[k] is None and inside.any():
-                first_contact[k] = frame.t_s
-            if first_contact[k] is not None:
+            if inside.any():
+                # Effort counts for a target only in frames that see some of its particles: a frame that
+                # sees none removes none of its probability (so the bound stays a bound, and tight).
+                on_scene[k] += frame_dt_s
                 area_on_scene[k] += frame.footprint.area_m2
             belief.observe(k, inside, pod)
             te, tn = result.truth(k, frame.t_s)
             if detector.detect(bool(frame.footprint.contains(te, tn))):
                 belief.retire(k)
-                search_end[k] = frame.t_s
                 finds.append(Find(k, frame.t_s, te, tn))
                 found_now = True
         return found_now
@@ -220,7 +214,9 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     frame = model.frame()
     energy_start = frame.energy_left_wh
     record(frame)
-    sense(frame)
+    # The first frame stands for one move (grid) or one sensor period (flying models) of looking.
+    first_dt_s = grid.cell_m / sc.uav.airspeed_mps if not flying else 1.0 / sc.search.frame_hz
+    sense(frame, first_dt_s)
     plan = ask(frame)
     plan_t = frame.t_s
     end_reason = "endurance"
@@ -244,9 +240,10 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
             plan, plan_t = ask(frame), frame.t_s
             continue
         idle = 0
+        frame_dt_s = nxt.t_s - frame.t_s
         frame = nxt
         record(frame)
-        found = sense(frame)
+        found = sense(frame, frame_dt_s)
         if not belief.active():
             end_reason = "all targets found"
             break
@@ -257,13 +254,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     t_end = frame.t_s
     pos_curve.append((t_end, _pos(belief)))
     sigma = sc.targets.spread_m
-    on_scene = []
-    bounds = []
-    for k in range(n_targets):
-        end = search_end[k] if search_end[k] is not None else t_end
-        t_scene = 0.0 if first_contact[k] is None else max(0.0, end - first_contact[k]) + grid.cell_m / sc.uav.airspeed_mps
-        on_scene.append(t_scene)
-        bounds.append(cookie_cutter_bound(limits.footprint_m, sc.uav.airspeed_mps, t_scene, sigma, area_on_scene[k]))
+    bounds = [cookie_cutter_bound(limits.footprint_m, sc.uav.airspeed_mps, on_scene[k], sigma, area_on_scene[k])
+              for k in range(n_targets)]
     found_flags = [bool(belief.found[k]) for k in range(n_targets)]
     find_times = [None] * n_targets
     for f in finds:

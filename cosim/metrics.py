@@ -10,8 +10,8 @@ with effort Z = W V T (sweep width x speed x time on scene): POS <= 1 - exp(-Z /
 is that Gaussian convolved with independent drift displacements, a mixture of Gaussians of the same
 sigma, and no mixture component can be covered better than the Gaussian itself, so the bound holds for
 the drifted cloud too (up to the small gain a searcher makes by moving with the drift). Time on scene for
-a target runs from the first frame whose footprint covers any of its particles to the end of its search;
-the flying models' effort is the larger of W V T and the area the footprint newly covered in that time.
+a target is the time of the frames whose footprint saw any of its particles (a frame that sees none removes
+none of its probability); the effort is the larger of W V T and the area those frames newly covered.
 """
 
 from __future__ import annotations

@@ -27,7 +27,8 @@ class ScenarioError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+    # strict: a TOML `true` is not a particle count and "3" is not a seed; no NaN or infinity anywhere.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class LatLon(_Strict):
@@ -42,7 +43,7 @@ class Takeoff(LatLon):
 class Targets(_Strict):
     """Missing objects. Either `distance_m` (positions drawn per instance) or explicit `positions`."""
 
-    count: int | tuple[int, int] = 1
+    count: int | list[int] | None = None  # default 1, or a range [min, max]; with `positions`, their number
     distance_m: Annotated[float, Field(gt=0, le=120_000)] | None = None
     positions: list[LatLon] | None = None
     object_type: Annotated[int, Field(ge=1)] = 26
@@ -53,6 +54,10 @@ class Targets(_Strict):
     @field_validator("count")
     @classmethod
     def _count(cls, v):
+        if v is None:
+            return v
+        if isinstance(v, list) and len(v) != 2:
+            raise ValueError("must be a count 1..8 or a range [min, max] with 1 <= min <= max <= 8")
         lo, hi = (v, v) if isinstance(v, int) else v
         if not (1 <= lo <= hi <= 8):
             raise ValueError("must be a count 1..8 or a range [min, max] with 1 <= min <= max <= 8")
@@ -65,11 +70,15 @@ class Targets(_Strict):
         if self.positions is not None:
             if not self.positions:
                 raise ValueError("'positions' must list at least one position")
+            if self.count is not None and self.count_range() != (len(self.positions),) * 2:
+                raise ValueError(f"'count' ({self.count}) disagrees with the {len(self.positions)} 'positions'; "
+                                 "leave 'count' out when giving positions")
         return self
 
     def count_range(self) -> tuple[int, int]:
-        if self.positions is not None:
-            return len(self.positions), len(self.positions)
+        if self.count is None:
+            n = len(self.positions) if self.positions is not None else 1
+            return n, n
         return (self.count, self.count) if isinstance(self.count, int) else tuple(self.count)
 
 
@@ -184,13 +193,18 @@ class Search(_Strict):
         import planners
 
         base = planners.base_of(name)
-        merged = dict(self.options.get(base, {})) if base != name else {}
+        merged = {}
+        if base != name:
+            # The base's table applies to a preset except for what defines the preset (bnb15's 900 s).
+            fixed = planners.preset_options(name)
+            merged = {k: v for k, v in self.options.get(base, {}).items() if k not in fixed}
         merged.update(self.options.get(name, {}))
         return merged
 
 
 class Scenario(_Strict):
-    name: str = "scenario"
+    # Used in output folder names: letters, digits, '.', '_' and '-' only.
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")] = "scenario"
     start_time: datetime = datetime(2024, 6, 1, 6, 0, tzinfo=timezone.utc)
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     takeoff: Takeoff
@@ -210,9 +224,9 @@ class Scenario(_Strict):
     @property
     def footprint_m(self) -> float:
         """Side of the square footprint: the camera's field of view from the search altitude."""
-        import math
+        from cosim.sensor import nadir_footprint_side_m
 
-        return 2.0 * self.uav.altitude_m * math.tan(math.radians(self.uav.camera_fov_deg) / 2.0)
+        return nadir_footprint_side_m(self.uav.altitude_m, self.uav.camera_fov_deg)
 
     def forcing_files(self) -> list[Path]:
         base = Path(self.source).parent if self.source else Path.cwd()
@@ -274,7 +288,39 @@ def _describe(err: dict) -> tuple[str, str]:
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    allowed = _allowed(loc)
+    if allowed and "allowed" not in msg:
+        msg = f"{msg}; allowed: {allowed}"
     return key, msg
+
+
+def _allowed(loc: tuple) -> str:
+    """The accepted values of the field at `loc`, from its type and bounds, for the error message."""
+    parent = _model_at(loc[:-1]) if loc else None
+    fld = getattr(parent, "model_fields", {}).get(loc[-1]) if parent and isinstance(loc[-1], str) else None
+    if fld is None:
+        return ""
+    ann = fld.annotation
+    args = getattr(ann, "__args__", ())
+    if getattr(ann, "__origin__", None) is Literal:
+        return ", ".join(repr(a) for a in args)
+    kind = getattr(ann, "__name__", str(ann))
+    lo = hi = None
+    lo_op = hi_op = ""
+    for m in fld.metadata:
+        for attr, op in (("ge", "<="), ("gt", "<")):
+            if getattr(m, attr, None) is not None:
+                lo, lo_op = getattr(m, attr), op
+        for attr, op in (("le", "<="), ("lt", "<")):
+            if getattr(m, attr, None) is not None:
+                hi, hi_op = getattr(m, attr), op
+        if getattr(m, "pattern", None):
+            return f"a {kind} matching {m.pattern}"
+    if lo is None and hi is None:
+        return f"a {kind}" if kind in ("int", "float", "str", "bool", "datetime") else ""
+    left = f"{lo} {lo_op} " if lo is not None else ""
+    right = f" {hi_op} {hi}" if hi is not None else ""
+    return f"a {kind}: {left}value{right}"
 
 
 def validate(data: dict, source: str | Path | None = None) -> Scenario:
@@ -292,18 +338,22 @@ def validate(data: dict, source: str | Path | None = None) -> Scenario:
     return scenario
 
 
-def _check_planner(scenario: Scenario, source) -> None:
+def make_planner(scenario: Scenario, name: str, key: str = "search.planner"):
+    """A fresh planner `name` with the scenario's options for it; bad names or options are ScenarioErrors."""
     import planners
 
+    try:
+        return planners.make(name, scenario.search.planner_options(name))
+    except planners.UnknownPlanner as exc:
+        raise ScenarioError(scenario.source, key, str(exc)) from None
+    except planners.PlannerOptionError as exc:
+        raise ScenarioError(scenario.source, f"search.options.{name}.{exc.key}", exc.message) from None
+
+
+def _check_planner(scenario: Scenario, source) -> None:
     search = scenario.search
     for name in [search.planner, *[n for n in search.options if n != search.planner]]:
-        key = "search.planner" if name == search.planner else f"search.options.{name}"
-        try:
-            planners.make(name, search.planner_options(name))
-        except planners.UnknownPlanner as exc:
-            raise ScenarioError(source, key, str(exc)) from None
-        except planners.PlannerOptionError as exc:
-            raise ScenarioError(source, f"search.options.{name}.{exc.key}", exc.message) from None
+        make_planner(scenario, name, "search.planner" if name == search.planner else f"search.options.{name}")
 
 
 def load(path: str | Path) -> Scenario:

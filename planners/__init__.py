@@ -39,6 +39,11 @@ def preset(name: str, base: str, **options: Any) -> None:
     _PRESETS[name] = (base, options)
 
 
+def preset_options(name: str) -> dict[str, Any]:
+    """The options that define a preset (empty for a registered planner)."""
+    return dict(_PRESETS[name][1]) if name in _PRESETS else {}
+
+
 def base_of(name: str) -> str:
     """The registered planner a name stands for (itself, or a preset's base)."""
     return _PRESETS[name][0] if name in _PRESETS else name

@@ -27,7 +27,7 @@ def make_scenario(**sections) -> _scenario.Scenario:
         "name": "test",
         "seed": 3,
         "takeoff": dict(TAKEOFF),
-        "targets": {"count": 1, "distance_m": 4000, "spread_m": 300, "particles": 400},
+        "targets": {"distance_m": 4000, "spread_m": 300, "particles": 400},
         "uav": {"endurance_s": 1800.0},
         "search": {"planner": "spiral"},
     }

@@ -134,3 +134,72 @@ def test_campaign_prints_the_papers_table(tmp_path, capsys):
     assert len(rows) == 6 and {r["planner"] for r in rows} == {"spiral", "bnb15"}
     # paired: both planners flew the same instances
     assert sorted(r["seed"] for r in rows if r["planner"] == "spiral") == [0, 1, 2]
+
+
+@pytest.mark.parametrize("case", ["target on land", "missing forcing file", "unknown key"])
+def test_campaign_bad_input_is_one_error_not_failed_rows(case, tmp_path, capsys):
+    text, key, hint = BAD[case]
+    sc = _write(tmp_path / "bad.toml", text)
+    out = tmp_path / "camp"
+    code = cli.main(["campaign", str(sc), "--runs", "2", "--planners", "spiral", "--workers", "1",
+                     "--no-progress", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and key in err and hint in err
+    assert not out.exists()
+
+
+SCHEMA_ERRORS = {
+    "count disagrees with positions": (
+        GOOD.replace("count = 1\ndistance_m = 3000", "count = 3\npositions = [{lat_deg = 53.8, lon_deg = 7.25}]"),
+        "targets", "leave 'count' out"),
+    "name escapes runs/": (GOOD.replace('name = "cli-test"', 'name = "../../evil"'), "name", "matching"),
+    "bool is not a count": (GOOD.replace("particles = 300", "particles = true"), "targets.particles", "integer"),
+    "range names the allowed values": (GOOD.replace("endurance_s = 1200", "endurance_s = 0"), "uav.endurance_s",
+                                       "allowed: a float: 0 < value <= 86400"),
+    "enum names the allowed values": (GOOD + "\n[forcing]\nturbulence = \"strong\"\n", "forcing.turbulence",
+                                      "'severe'"),
+    "nan is refused": (GOOD + "\n[forcing.synthetic]\ntide_phase_deg = nan\n", "forcing.synthetic.tide_phase_deg",
+                       "finite"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SCHEMA_ERRORS))
+def test_schema_errors_name_key_and_allowed_values(case, tmp_path, capsys):
+    text, key, hint = SCHEMA_ERRORS[case]
+    sc = _write(tmp_path / "bad.toml", text)
+    assert cli.main(["run", str(sc), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f": {key}:" in err and hint in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_preset_keeps_its_defining_option(tmp_path):
+    from cosim import scenario
+
+    sc = scenario.load(_write(tmp_path / "s.toml", GOOD + "\n[search.options.bnb]\nsearch_time_s = 600\nnode_cap = 5000\n"
+                              "\n[search.options.bnb50]\nhorizon_cells = 8\n"))
+    import planners
+
+    assert planners.make("bnb15", sc.search.planner_options("bnb15")).options.search_time_s == 900
+    p50 = planners.make("bnb50", sc.search.planner_options("bnb50")).options
+    assert (p50.search_time_s, p50.node_cap, p50.horizon_cells) == (3000, 5000, 8)
+    assert planners.make("bnb", sc.search.planner_options("bnb")).options.search_time_s == 600
+
+
+def test_same_seed_same_result_across_processes(tmp_path):
+    """Two separate processes, empty caches, different hash seeds: identical summary and track."""
+    import os
+
+    sc = _write(tmp_path / "s.toml", GOOD.replace('planner = "spiral"', 'planner = "bnb15"'))
+    outs = []
+    for hashseed in ("1", "2"):
+        out = tmp_path / f"out{hashseed}"
+        env = {**os.environ, "PYTHONHASHSEED": hashseed, "COSIM_CACHE_DIR": str(tmp_path / f"cache{hashseed}")}
+        proc = subprocess.run([sys.executable, "-m", "cosim", "run", str(sc), "--out", str(out), "--no-map"],
+                              capture_output=True, text=True, env=env, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        summary = json.loads((out / "summary.json").read_text())
+        for key in ("wall_time_s", "planner_wall_s", "drift_wall_s"):
+            summary.pop(key)
+        outs.append((summary, (out / "track.csv").read_text()))
+    assert outs[0] == outs[1]

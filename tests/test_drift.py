@@ -97,3 +97,19 @@ def test_explicit_target_on_land_is_an_error():
         drift.make_instance(sc)
     assert err.value.key == "targets.positions[0]"
     assert "on land" in err.value.message
+
+
+def test_cache_key_separates_instances_and_forcing_files(tmp_path):
+    sc = make_scenario()
+    a = drift.make_instance(sc, 1)
+    assert drift.cache_key(a) == drift.cache_key(drift.make_instance(sc, 1))
+    assert drift.cache_key(a) != drift.cache_key(drift.make_instance(sc, 2))
+    assert drift.cache_key(a) != drift.cache_key(drift.make_instance(sc.with_overrides(targets={"spread_m": 301.0}), 1))
+    f = tmp_path / "forcing.nc"
+    f.write_bytes(b"x")
+    with_file = sc.with_overrides(forcing={"current": "file", "files": [str(f)]})
+    k1 = drift.cache_key(drift.Instance(with_file, 1, a.targets_latlon))
+    import os
+
+    os.utime(f, ns=(1, 1))  # the file changed
+    assert drift.cache_key(drift.Instance(with_file, 1, a.targets_latlon)) != k1

@@ -221,3 +221,36 @@ def test_flies_on_the_kalman_estimate_and_turbulence_levels_differ():
     _, h_light = leg(turbulence="light")
     _, h_severe = leg(turbulence="severe")
     assert h_severe > 1.5 * h_light
+
+
+def jagged_cell_path(n_cells: int = 16, cell_m: float = 100.0) -> list[Waypoint]:
+    """A branch-and-bound-like cell path: 100 m steps north, east, north, west, ... (90 deg turns every leg,
+    and every second pair a reversal of the east-west direction)."""
+    wps, e, n, east = [], 0.0, 300.0, 1.0
+    for k in range(n_cells):
+        if k % 2 == 0:
+            n += cell_m
+        else:
+            e += east * cell_m
+            east = -east if k % 4 == 3 else east
+        wps.append(Waypoint(e, n))
+    return wps
+
+
+@pytest.mark.parametrize("wind", [(0.0, 0.0), (8.0, 0.0)])
+def test_jagged_cell_path_keeps_the_bank_limit_and_passes_every_waypoint(wind):
+    bank_max = 40.0
+    wps = jagged_cell_path()
+    m = jsb(forcing=wind_at_100m(*wind), turbulence="light", bank_max_deg=bank_max, estimator="kalman")
+    m.set_waypoints(wps)
+    frames = fly(m, 300.0)
+    assert m.waypoints_left == 0 and sum(f.reached for f in frames) == len(wps)
+    roll_max = max(abs(math.degrees(f.roll_rad)) for f in frames)
+    print(f"wind {wind}: max |roll| {roll_max:.1f} deg (limit {bank_max:g})")
+    assert roll_max <= bank_max + 3.0
+    # every waypoint is passed near, not skipped: within the 90 deg acceptance radius min(90 m, L1 ~ 64 m)
+    e = np.array([f.east_m for f in frames])
+    n = np.array([f.north_m for f in frames])
+    miss = [float(np.min(np.hypot(e - w.east_m, n - w.north_m))) for w in wps]
+    assert max(miss) < 70.0
+    assert max(abs(f.alt_m - H) for f in frames) < 8.0

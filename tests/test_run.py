@@ -65,12 +65,60 @@ def test_same_seed_same_summary():
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
+def _hide_truth(result):
+    for k in range(result.n_targets):
+        result.truth_east_m[k] = result.truth_east_m[k] + 1e7
+
+
 def test_run_stops_at_endurance_and_reports_time_on_scene():
     sc = make_scenario(targets={"distance_m": 3000, "spread_m": 2000, "particles": 800},
                        uav={"endurance_s": 900.0}, search={"planner": "spiral"})
-    res = loop.run(sc)
-    assert res.sim_time_s <= 900.0
-    if not all(res.metrics.found):
-        assert res.end_reason == "endurance"
-        assert res.sim_time_s > 900.0 - 100 / 18 * math.sqrt(2) - 1e-6
-    assert 0 < res.metrics.time_on_scene_s[0] <= res.sim_time_s
+    inst = drift.make_instance(sc)
+    cloud = drift.run_leeway(inst)
+    _hide_truth(cloud)
+    res = loop.run(sc, instance=inst, drift_result=cloud)
+    assert res.metrics.found == [False]
+    assert res.end_reason == "endurance"
+    assert 900.0 - 100 / 18 * math.sqrt(2) - 1e-6 < res.sim_time_s <= 900.0
+    # on scene: only the frames that saw particles, so less than the flight (the transit sees none)
+    assert 0 < res.metrics.time_on_scene_s[0] < res.sim_time_s
+
+
+STILL = {"forcing": {"current": "constant", "wind": "constant"},
+         "targets": {"distance_m": None, "positions": [{"lat_deg": 53.84, "lon_deg": 7.20}], "spread_m": 500.0,
+                     "particles": 3000},
+         "uav": {"endurance_s": 2400.0}}
+
+
+def test_bound_is_tight_for_a_good_planner_on_a_still_target():
+    # A still Gaussian target is the bound's own case: a good planner gets close, nothing gets past.
+    sc = make_scenario(**STILL, search={"planner": "bnb50"})
+    inst = drift.make_instance(sc)
+    cloud = drift.run_leeway(inst)
+    _hide_truth(cloud)
+    m = loop.run(sc, instance=inst, drift_result=cloud).metrics
+    assert m.belief_pos <= m.search_bound + 0.02
+    assert m.belief_pos >= 0.5 * m.search_bound
+
+
+def test_a_sensor_that_clears_too_much_breaks_the_bound(monkeypatch):
+    # Negative control: a belief update that clears three cells' width around the footprint must be
+    # caught by the bound check above, so that check can fail.
+    from cosim.belief import Belief
+
+    sc = make_scenario(**STILL, search={"planner": "bnb50"})
+    inst = drift.make_instance(sc)
+    cloud = drift.run_leeway(inst)
+    _hide_truth(cloud)
+    real = Belief.observe
+
+    def greedy(self, k, inside, pod):
+        e, n = cloud.positions(k, 0.0)  # the target is still: positions do not change
+        if inside.any():
+            e0, e1, n0, n1 = e[inside].min(), e[inside].max(), n[inside].min(), n[inside].max()
+            inside = (e > e0 - 100) & (e < e1 + 100) & (n > n0 - 100) & (n < n1 + 100)
+        return real(self, k, inside, pod)
+
+    monkeypatch.setattr(Belief, "observe", greedy)
+    m = loop.run(sc, instance=inst, drift_result=cloud).metrics
+    assert m.belief_pos > m.search_bound + 0.02

@@ -3,7 +3,7 @@
 The attitude loops of the JSBSim aircraft run inside JSBSim at the physics rate, written as a systems
 file (aircraft/sar_uav/systems/sar_uav_autopilot.xml; equations there):
 
-    aileron  = 1.2 (phi_c - phi) + 0.15 int(phi_c - phi) - 0.08 p
+    aileron  = 3.0 (phi_s - phi) + 1.0 int(phi_s - phi) - 0.15 p - 0.35 r     (phi_s: phi_c slewed 1 rad/s)
     elevator = -(1.6 (theta_c - theta) + 0.6 int(theta_c - theta) - 0.25 q)      (+ = nose down)
     rudder   = Ny + 4 int(Ny) + 0.3 (r - g sin(phi) cos(theta) / V)           (turn coordination)
 

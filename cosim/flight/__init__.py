@@ -10,8 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-import numpy as np
-
 
 @dataclass(frozen=True)
 class Frame:
@@ -69,4 +67,4 @@ def make(name: str, **kwargs) -> FlightModel:
     raise ValueError(f"unknown flight model '{name}'; available: {', '.join(FLIGHT_MODELS)}")
 
 
-__all__ = ["Frame", "FlightModel", "make", "np"]
+__all__ = ["FLIGHT_MODELS", "Frame", "FlightModel", "make"]

@@ -133,6 +133,8 @@ class JSBSimFlight:
         self.trim = trim
         self.cruise_power_w = trim["electrical_power_w"]
         theta0 = ac.get(fdm, "attitude/theta-rad")
+        if we or wn:
+            self._restart_in_wind(start_heading_deg, theta0, we, wn)
         if TURBULENCE_SEVERITY[turbulence]:
             ac.put(fdm, "atmosphere/turb-type", 3)
             ac.put(fdm, "atmosphere/turbulence/milspec/severity", TURBULENCE_SEVERITY[turbulence])
@@ -181,6 +183,27 @@ class JSBSimFlight:
         self.failure: str | None = None
         self._state = self._read()
         self._pose = self._pose_of(self._state)
+
+    def _restart_in_wind(self, heading_deg: float, theta_rad: float, we: float, wn: float) -> None:
+        """Re-initialise the trimmed aircraft moving with the air mass.
+
+        JSBSim's trim and run_ic zero the atmosphere's wind, so an aircraft trimmed in still air would meet
+        the whole wind as a step gust at the first wind update. The trimmed air-relative velocity plus the
+        wind becomes the initial ground velocity (ic/vn, ve, vd), the attitude is kept, and the wind is
+        written after run_ic: v_ground = v_air + w, so the airspeed and alpha of the trim are unchanged.
+        """
+        fdm = self.fdm
+        vn, ve, vd = (ac.get(fdm, f"velocities/v-{a}-fps") for a in ("north", "east", "down"))
+        ac.put(fdm, "ic/theta-rad", theta_rad)
+        ac.put(fdm, "ic/phi-rad", 0.0)
+        ac.put(fdm, "ic/psi-true-rad", math.radians(heading_deg))
+        ac.put(fdm, "ic/vn-fps", vn + wn / FT)
+        ac.put(fdm, "ic/ve-fps", ve + we / FT)
+        ac.put(fdm, "ic/vd-fps", vd)
+        fdm.run_ic()
+        ac.put(fdm, "atmosphere/wind-east-fps", we / FT)
+        ac.put(fdm, "atmosphere/wind-north-fps", wn / FT)
+        ac.put(fdm, "atmosphere/wind-down-fps", 0.0)
 
     # -- forcing -------------------------------------------------------------------------------------
     @property

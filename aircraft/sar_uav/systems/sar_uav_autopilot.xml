@@ -6,7 +6,9 @@
   ap/pitch-cmd-rad and sets ap/enabled = 1; these loops then drive the surfaces every physics step, as
   PX4 runs its attitude and rate controllers faster than its position controller.
 
-    aileron  = Kphi (phi_c - phi) + Ki_phi int(phi_c - phi) - Kp p
+    phi_s    = phi_c slewed at 1 rad/s (actuator rate limit)
+    aileron  = Kphi (phi_s - phi) + Ki_phi int(phi_s - phi) - Kp p - Kr_ff r
+               (Kphi 3.0, Ki_phi 1.0 integrating only while |phi_s - phi| < 0.12 rad, Kp 0.15, Kr_ff 0.35)
     elevator = -(Ktheta (theta_c - theta) + Ki_theta int(theta_c - theta) - Kq q)     (+ = nose down)
     rudder   = Kny Ny + Ki_ny int(Ny)      turn coordination on the lateral load factor, which flies the
                                             turn radius V^2/(g tan phi) (sideslip-zero coordination flies
@@ -17,8 +19,13 @@
   itself, so trim and hand-written commands (tests/test_aircraft.py) are untouched. The integrators are
   held while ap/enabled = 0 (the pid "trigger").  Trim's fcs/pitch-trim-cmd-norm stays as elevator
   feed-forward; the aileron and rudder trim values are rarely non-zero and are dropped.
-  Gains: roll rate at full aileron is about 1.9 rad/s at 18 m/s (aircraft/README.md), so Kphi = 1.2
-  gives a roll time constant near 0.45 s.
+  Gains: roll rate at full aileron is about 1.9 rad/s at 18 m/s (aircraft/README.md). The airframe
+  over-banks in a steady turn (Clr 0.14: at 40 deg it needs about -0.14 aileron to hold the bank); with
+  the former Kphi 1.2 and a slow, unconditioned integrator that left a 7 deg steady error, and the
+  integrator wound the wrong way through a reversal, so jagged cell-path legs reached 49-54 deg at a
+  40 deg command. The yaw-rate feed-forward carries that moment, the slew and the conditioned integrator
+  stop the wind-up: a +-40 deg reversal now peaks at 40.6 deg, the demo's jagged path at 42.7
+  (tests/test_flight.py, jagged zig-zag).
 -->
 <system name="sar_uav_autopilot">
   <property value="0">ap/enabled</property>
@@ -27,25 +34,51 @@
   <property value="1">ap/hold</property>
 
   <channel name="AP roll">
-    <summer name="ap/roll-error-rad">
+    <!-- the bank command is slewed at ROLL_SLEW so a reversal does not leave a large error for the
+         integrator to wind up on -->
+    <actuator name="ap/roll-cmd-slewed">
       <input>ap/roll-cmd-rad</input>
+      <rate_limit> 1.0 </rate_limit>
+    </actuator>
+    <summer name="ap/roll-error-rad">
+      <input>ap/roll-cmd-slewed</input>
       <input>-attitude/phi-rad</input>
     </summer>
+    <!-- integrate only near the setpoint (and never while held): it is there for the steady
+         over-banking moment of a turn, not for the roll-in -->
+    <fcs_function name="ap/roll-integ-hold">
+      <function>
+        <max>
+          <property>ap/hold</property>
+          <gt>
+            <abs><property>ap/roll-error-rad</property></abs>
+            <value>0.12</value>
+          </gt>
+        </max>
+      </function>
+    </fcs_function>
     <pid name="ap/roll-pid">
       <input>ap/roll-error-rad</input>
-      <kp> 1.2 </kp>
-      <ki> 0.15 </ki>
+      <kp> 3.0 </kp>
+      <ki> 1.0 </ki>
       <kd> 0.0 </kd>
-      <trigger>ap/hold</trigger>
+      <trigger>ap/roll-integ-hold</trigger>
       <clipto><min>-1</min><max>1</max></clipto>
     </pid>
     <pure_gain name="ap/roll-damp">
       <input>velocities/p-rad_sec</input>
-      <gain> -0.08 </gain>
+      <gain> -0.15 </gain>
+    </pure_gain>
+    <!-- a steady turn's yaw rate rolls the aircraft further in (Cl_r: the outer wing is faster), about
+         0.14 aileron at 40 deg of bank; fed forward so the proportional loop needs no steady error -->
+    <pure_gain name="ap/roll-yaw-ff">
+      <input>velocities/r-rad_sec</input>
+      <gain> -0.35 </gain>
     </pure_gain>
     <summer name="ap/aileron-cmd">
       <input>ap/roll-pid</input>
       <input>ap/roll-damp</input>
+      <input>ap/roll-yaw-ff</input>
       <clipto><min>-1</min><max>1</max></clipto>
     </summer>
     <switch name="ap/aileron-out">
