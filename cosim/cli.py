@@ -86,7 +86,7 @@ def cmd_run(args) -> int:
     write_run(result, out, with_map=not getattr(args, "no_map", False))
     s = result.summary()
     _print_run(s, out)
-    return 0
+    return 0 if s["status"] == "ok" else 1  # a run that failed inside the simulation (2 is bad input)
 
 
 def _print_run(s: dict, out: Path) -> None:
