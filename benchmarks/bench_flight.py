@@ -48,12 +48,13 @@ def lawnmower() -> list[Waypoint]:
     return wps
 
 
-def loop(cls, sim_s: float, repeats: int = 3) -> tuple[float, float]:
+def loop(cls, sim_s: float, repeats: int = 3, estimator: str = "truth") -> tuple[float, float]:
     """(physics steps per wall second, simulated seconds per wall second)."""
     forcing = ForcingSource(ConstantVector(0.0, 0.0), ConstantVector(6.0, -5.0))
     best = (0.0, 0.0)
     for _ in range(repeats):
         kw = {"turbulence": "light"} if cls is JSBSimFlight else {}
+        kw["estimator"] = estimator
         m = cls(LocalFrame(53.72, 7.19), datetime(2024, 6, 1, tzinfo=timezone.utc), forcing, 18.0, 100.0, 7200.0,
                 square_footprint(100.0), np.random.default_rng(3), **kw)
         m.set_waypoints(lawnmower())
@@ -68,17 +69,39 @@ def loop(cls, sim_s: float, repeats: int = 3) -> tuple[float, float]:
     return best
 
 
+def shaper_cost(n: int = 20000) -> tuple[float, float]:
+    """(microseconds per tick with a steady setpoint, microseconds per setpoint change incl. the ruckig solve)."""
+    from cosim.autopilot.guidance import SetpointShaper, TecsParams, altitude_limits
+
+    sh = SetpointShaper(altitude_limits(TecsParams()))
+    sh.update(100.0, 0.0)
+    t0 = time.perf_counter()
+    for k in range(n):
+        sh.update(100.0, k * 0.05)
+    steady = (time.perf_counter() - t0) / n * 1e6
+    t0 = time.perf_counter()
+    for k in range(n):
+        sh.update(100.0 + (k % 2) * 30.0, n * 0.05 + k * 0.05)
+    change = (time.perf_counter() - t0) / n * 1e6
+    return steady, change
+
+
 def main() -> None:
     sim_s = float(sys.argv[1]) if len(sys.argv) > 1 else 600.0
     b = bare(min(sim_s, 120.0))
     steps, rtf = loop(JSBSimFlight, sim_s)
+    steps_k, rtf_k = loop(JSBSimFlight, sim_s, repeats=1, estimator="kalman")
     _, rtf_pm = loop(PointMassFlight, sim_s, repeats=1)
     print(f"bare JSBSim (sar_uav, {PHYSICS_HZ} Hz):        {b:10.0f} steps/s  ({b / PHYSICS_HZ:7.0f} x real time)")
     print(f"JSBSimFlight loop (autopilot 20 Hz):  {steps:10.0f} steps/s  ({rtf:7.0f} x real time)")
     print(f"ratio loop / bare:                    {steps / b:10.2f}   (target >= 0.5)")
     print(f"2 h flight: {7200.0 / rtf:.1f} s wall, {rtf:.0f} x real time (target >= 300), "
           f"extrapolated from {sim_s:g} s simulated")
+    print(f"  with the kalman estimator (loop default): {steps_k:10.0f} steps/s ({rtf_k:7.0f} x real time, "
+          f"ratio {steps_k / b:.2f})")
     print(f"PointMassFlight:                      {rtf_pm:10.0f} x real time")
+    steady_us, change_us = shaper_cost()
+    print(f"ruckig setpoint shaper: {steady_us:.2f} us per tick (steady), {change_us:.1f} us per change (solve)")
 
 
 if __name__ == "__main__":

@@ -161,8 +161,8 @@ class Uav(_Strict):
     camera_fov_deg: Annotated[float, Field(gt=1, lt=170)] = 53.13
     # strapdown: the camera looks down the body axis, so a bank moves the footprint; gimbal: stabilised.
     camera_mount: Literal["strapdown", "gimbal"] = "strapdown"
-    # The flying models start in the air over the takeoff at search altitude (takeoff is not modelled).
-    start: Literal["air"] = "air"
+    # air: the flying models start over the takeoff at search altitude; takeoff: a catapult launch and climb.
+    start: Literal["air", "takeoff"] = "air"
     # kalman: the autopilot flies on a navigation filter fusing noisy GPS, baro and airspeed; truth: on truth.
     estimator: Literal["kalman", "truth"] = "kalman"
     bank_max_deg: Annotated[float, Field(ge=35, le=45)] = 40.0

@@ -153,10 +153,11 @@ def test_kalman_estimator_tracks_a_constant_velocity_truth():
     rng = np.random.default_rng(4)
     f = est.make("kalman", rng, 0.05)
     errs = []
+    level = est.specific_force_from_accel_enu((0.0, 0.0, 0.0), 0.0, 0.05, 0.3)  # 1 g up, nose 0.05 rad up
     for k in range(600):
         t = k * 0.05
         truth = NavState(t, 5.0 * t, 17.0 * t, 100.0, 5.0, 17.0, 0.0, 18.0, 0.0, 0.05, 0.3)
-        s = f.update(truth, (0.0, 0.0, 0.0))
+        s = f.update(truth, level)
         if t > 10:
             errs.append((s.east_m - truth.east_m, s.north_m - truth.north_m, s.alt_m - truth.alt_m))
     e = np.array(errs)
@@ -165,3 +166,53 @@ def test_kalman_estimator_tracks_a_constant_velocity_truth():
     assert est.make("truth", None, 0.05).update(truth, None) is truth
     with pytest.raises(ValueError, match="available: truth, kalman"):
         est.make("ekf", rng, 0.05)
+
+
+def test_specific_force_rotation_closed_forms():
+    g = est.G
+    # level, unaccelerated: the accelerometer reads 1 g up, i.e. -g along body z (down)
+    assert est.specific_force_from_accel_enu((0.0, 0.0, 0.0), 0.0, 0.0, 1.0) == pytest.approx((0.0, 0.0, -g))
+    # coordinated level turn at 30 deg right bank heading east: the load is along body -z only (n = 1/cos),
+    # and the kinematic acceleration is g tan(phi) to the right of the course (south)
+    phi = math.radians(30.0)
+    a = est.accel_enu_from_specific_force((0.0, 0.0, -g / math.cos(phi)), phi, 0.0, 0.5 * math.pi)
+    assert a == pytest.approx((0.0, -g * math.tan(phi), 0.0), abs=1e-9)
+    # round trip at an arbitrary attitude
+    f = est.specific_force_from_accel_enu((0.3, -1.2, 0.4), 0.4, -0.1, 2.0)
+    assert est.accel_enu_from_specific_force(f, 0.4, -0.1, 2.0) == pytest.approx((0.3, -1.2, 0.4), abs=1e-12)
+
+
+def test_kalman_accelerometer_bias_is_drawn_from_the_generator():
+    a = est.make("kalman", np.random.default_rng(1), 0.05).accel_bias_mps2
+    b = est.make("kalman", np.random.default_rng(1), 0.05).accel_bias_mps2
+    c = est.make("kalman", np.random.default_rng(2), 0.05).accel_bias_mps2
+    assert a == b != c and max(map(abs, a)) < 0.25
+
+
+def test_ruckig_altitude_step_stays_within_the_limits_and_arrives():
+    p = gd.TecsParams()
+    lim = gd.altitude_limits(p)
+    assert lim.rate_max <= p.climb_max_mps and lim.rate_min <= p.sink_max_mps
+    sh = gd.SetpointShaper(lim)
+    dt = 0.05
+    assert sh.update(100.0, 0.0) == (100.0, 0.0, 0.0)
+    xs, vs, acs = [], [], []
+    for k in range(1, 1200):
+        x, v, a = sh.update(130.0, k * dt)
+        xs.append(x), vs.append(v), acs.append(a)
+    assert sh.solves == 1  # one solve for the step, none while the setpoint holds
+    assert max(vs) <= lim.rate_max + 1e-9 and min(vs) >= -1e-9
+    assert max(map(abs, acs)) <= lim.acc_max + 1e-9
+    jerk = np.diff(acs) / dt
+    assert np.max(np.abs(jerk)) <= lim.jerk_max + 1e-6
+    assert np.max(np.abs(np.diff(xs) / dt - 0.5 * (np.array(vs[1:]) + vs[:-1]))) < 1e-3  # x' = v
+    assert max(vs) == pytest.approx(lim.rate_max)  # a 30 m step reaches the rate limit
+    assert xs[-1] == 130.0 and vs[-1] == 0.0
+    t_done = next(k for k, x in enumerate(xs) if x == 130.0) * dt
+    assert t_done < 30.0 / lim.rate_max + lim.rate_max / lim.acc_max + lim.acc_max / lim.jerk_max + 0.5
+    # a descent is limited by the sink rate, and a change mid-way re-plans from the moving state
+    x, v, _ = sh.update(110.0, 100.0)
+    x1, v1, _ = sh.update(110.0, 101.0)
+    assert sh.solves == 2 and -lim.rate_min - 1e-9 <= v1 < 0.0 and x1 < 130.0
+    x2, v2, a2 = sh.update(120.0, 102.0)
+    assert sh.solves == 3 and abs(a2) <= lim.acc_max + 1e-9

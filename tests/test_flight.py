@@ -254,3 +254,79 @@ def test_jagged_cell_path_keeps_the_bank_limit_and_passes_every_waypoint(wind):
     miss = [float(np.min(np.hypot(e - w.east_m, n - w.north_m))) for w in wps]
     assert max(miss) < 70.0
     assert max(abs(f.alt_m - H) for f in frames) < 8.0
+
+
+def test_kalman_estimate_against_truth_on_a_straight_flight():
+    """2 min straight in wind and light turbulence on the IMU + GPS + baro filter."""
+    m = jsb(forcing=wind_at_100m(6.0, -4.0), turbulence="light", estimator="kalman")
+    m.set_waypoints([Waypoint(0.0, 5000.0)])
+    err, xt = [], []
+    for _ in range(240):
+        f = m.step()
+        assert f is not None
+        est, true = m.estimate, m._state
+        if f.t_s > 5.0:  # the filter has converged from its first fix
+            err.append((est.east_m - true.east_m, est.north_m - true.north_m, est.alt_m - true.alt_m))
+        if f.t_s > 20.0:
+            xt.append(f.east_m)
+    e = np.array(err)
+    rms_h = math.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))
+    rms_v = math.sqrt(np.mean(e[:, 2] ** 2))
+    xt_rms = math.sqrt(np.mean(np.square(xt)))
+    print(f"kalman: horizontal position error RMS {rms_h:.2f} m, height {rms_v:.2f} m, cross-track {xt_rms:.2f} m")
+    assert rms_h < 3.0 and rms_v < 2.0
+    assert xt_rms < 10.0 and max(abs(v) for v in xt) < 10.0
+
+
+def test_truth_estimator_passes_the_state_through_exactly():
+    m = jsb(estimator="truth")
+    m.set_waypoints([Waypoint(300.0, 2000.0)])
+    pairs = []
+    inner = m.estimator.update
+
+    def spy(true, imu):
+        out = inner(true, imu)
+        pairs.append((true, out))
+        return out
+
+    m.estimator.update = spy
+    fly(m, 10.0)
+    assert len(pairs) == 200 and all(out == true for true, out in pairs)
+    assert m.estimate == pairs[-1][0]
+
+
+@pytest.mark.parametrize("cls", [JSBSimFlight, PointMassFlight])
+def test_takeoff_climbs_to_search_altitude_without_touching_the_sea(cls):
+    from cosim.autopilot.guidance import TecsParams
+    from cosim.flight.jsbsim import LAUNCH_HEIGHT_M
+
+    m = cls(FRAME, T0, wind_at_100m(5.0, 2.0), V, H, 7200.0, square_footprint(100.0), np.random.default_rng(5),
+            start="takeoff", home=(200.0, -100.0), start_heading_deg=10.0)
+    m.set_waypoints([Waypoint(200.0, 3000.0)])
+    f0 = m.frame()
+    assert f0.mode == "TAKEOFF" and f0.alt_m == pytest.approx(LAUNCH_HEIGHT_M, abs=0.2)
+    assert (f0.east_m, f0.north_m) == pytest.approx((200.0, -100.0), abs=0.5)
+    frames = fly(m, 120.0)
+    assert m.failure is None and len(frames) == 240
+    climb = [f for f in frames if f.mode == "TAKEOFF"]
+    assert climb and all(f.mode != "TAKEOFF" for f in frames[len(climb):])
+    t_climb = climb[-1].t_s
+    expect = (H - LAUNCH_HEIGHT_M) / TecsParams().climb_max_mps
+    print(f"{cls.name}: takeoff to {H:g} m in {t_climb:.1f} s (climb-limit time {expect:.1f} s)")
+    assert 0.8 * (H - 5.0 - LAUNCH_HEIGHT_M) / TecsParams().climb_max_mps < t_climb < expect + 15.0
+    assert min(f.alt_m for f in frames) > 0.8 * LAUNCH_HEIGHT_M
+    assert frames[len(climb)].mode == "AUTO" and abs(frames[-1].alt_m - H) < 5.0
+    # the climb at full throttle costs more than cruising for as long
+    used = f0.energy_left_wh - climb[-1].energy_left_wh
+    assert used > 1.5 * m.cruise_power_w * (climb[-1].t_s - f0.t_s) / 3600.0
+
+
+def test_altitude_step_of_30_m_is_flown_smoothly_within_the_climb_limit():
+    m = jsb()
+    m.set_waypoints([Waypoint(0.0, 600.0), Waypoint(0.0, 5000.0, alt_m=H + 30.0)])
+    frames = fly(m, 90.0)
+    assert m.autopilot.alt_shaper.solves == 1
+    h = np.array([f.alt_m for f in frames])
+    rate = np.diff(h) * 2.0
+    assert rate.max() < m.autopilot.tecs_params.climb_max_mps + 0.3
+    assert abs(h[-1] - (H + 30.0)) < 2.0 and h.max() < H + 32.0

@@ -6,7 +6,13 @@
     control    (control.py)    attitude limits; the attitude loops themselves run inside JSBSim
                                (aircraft/sar_uav/systems/sar_uav_autopilot.xml) or, for the point-mass
                                model, as a first-order roll response
-    commander  (commander.py)  modes AUTO / LOITER / RTL, energy and geofence failsafes, failures
+    commander  (commander.py)  modes TAKEOFF / AUTO / LOITER / RTL, energy and geofence failsafes, failures
+
+Takeoff (`start_takeoff`, ArduPlane's NAV_TAKEOFF after a catapult or hand launch): wings held near level
+(bank limited to TAKEOFF_BANK_MAX) on the launch heading by L1 on a line from the launch point, full
+throttle, and TECS pitch with the altitude setpoint at the search altitude, so the climb demand sits at
+TECS's climb limit and pitch trades the surplus against speed. Within TAKEOFF_DONE_M of the search
+altitude the mode becomes AUTO (LOITER without a mission) and the first leg starts where the aircraft is.
 
 `Autopilot` wires the stages for one guidance tick; every flight model that flies (pointmass, jsbsim) uses
 the same object, so the two models differ only in the plant.
@@ -19,9 +25,14 @@ from dataclasses import dataclass, replace
 
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint
-from cosim.autopilot.guidance import L1Params, TecsParams, TecsState, l1_loiter, l1_track, tecs
+from cosim.autopilot.guidance import (AIRSPEED_LIMITS, L1Params, SetpointShaper, TecsParams, TecsState,
+                                     altitude_limits, l1_loiter, l1_track, tecs)
 from cosim.autopilot.navigator import LOITER_RADIUS_M, Navigator, NavSetpoint
 from cosim.flight import energy as _energy
+
+TAKEOFF_BANK_MAX_RAD = math.radians(15.0)  # ArduPlane limits roll near the ground (LEVEL_ROLL_LIMIT 5 deg)
+TAKEOFF_DONE_M = 5.0
+TAKEOFF_LINE_M = 10_000.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,17 @@ class Autopilot:
         self._vdot = 0.0
         self.setpoint: NavSetpoint | None = None
         self.crosstrack_m = 0.0
+        self._takeoff: tuple[float, float, float] | None = None  # launch east, north, heading
+        # jerk-limited altitude and airspeed setpoints (ruckig; solved only when a setpoint changes)
+        self.alt_shaper = SetpointShaper(altitude_limits(tecs_params))
+        self.speed_shaper = SetpointShaper(AIRSPEED_LIMITS)
+        self.alt_shaper.reset(altitude_m)
+        self.speed_shaper.reset(airspeed_mps)
+
+    def start_takeoff(self, east_m: float, north_m: float, heading_rad: float) -> None:
+        """Climb out from a launch at (east, north) on heading_rad; the mission follows at altitude."""
+        self._takeoff = (east_m, north_m, heading_rad)
+        self.commander.mode = _cmd.TAKEOFF
 
     @property
     def mode(self) -> str:
@@ -70,7 +92,8 @@ class Autopilot:
         if self.commander.mode == _cmd.RTL:
             return  # the failsafe owns the aircraft
         self.navigator.set_mission(waypoints, east_m, north_m)
-        self.commander.mode = _cmd.AUTO if waypoints else _cmd.LOITER
+        if self.commander.mode != _cmd.TAKEOFF:  # the climb-out finishes first
+            self.commander.mode = _cmd.AUTO if waypoints else _cmd.LOITER
 
     def failsafes(self, s: NavState, energy_left_wh: float, energy_home_wh: float) -> None:
         if self.commander.mode == _cmd.RTL:
@@ -89,6 +112,15 @@ class Autopilot:
 
     def update(self, s: NavState, dt_s: float) -> tuple[AttitudeSetpoint, int]:
         """One guidance tick: navigator -> L1 + TECS. Returns the attitude setpoint and waypoints reached."""
+        if self.commander.mode == _cmd.TAKEOFF:
+            if s.alt_m < self.altitude_m - TAKEOFF_DONE_M:
+                return self._climb_out(s, dt_s), 0
+            nav = self.navigator
+            nav.prev = (s.east_m, s.north_m)
+            self.alt_shaper.reset(s.alt_m)  # shape the last metres from where the climb-out left off
+            self.commander.mode = _cmd.AUTO if not nav.complete else _cmd.LOITER
+            if nav.complete and nav.loiter_centre is None:
+                nav.loiter_centre = (s.east_m, s.north_m)
         vg = math.hypot(s.vel_e_mps, s.vel_n_mps)
         l1_m = self.l1.damping * self.l1.period_s * max(vg, 1.0) / math.pi
         sp, reached = self.navigator.update(s.east_m, s.north_m, s.t_s, l1_m)
@@ -102,16 +134,36 @@ class Autopilot:
             lat = l1_loiter(sp.next_e, sp.next_n, sp.radius_m, sp.direction, s.east_m, s.north_m,
                             s.vel_e_mps, s.vel_n_mps, self.l1)
         self.crosstrack_m = lat.crosstrack_m
+        out = self._tecs_step(sp.alt_m, s, dt_s, shaped=True)
+        lim = self.limits
+        bank = max(-lim.bank_max_rad, min(lim.bank_max_rad, lat.bank_rad))
+        return AttitudeSetpoint(bank, out.pitch_rad, out.throttle), reached
+
+    def _tecs_step(self, alt_sp_m: float, s: NavState, dt_s: float, shaped: bool = False):
         v = s.airspeed_mps
         if self._v_prev is not None and dt_s > 0:
             a = min(1.0, dt_s / 0.5)  # 0.5 s low-pass on the differentiated airspeed
             self._vdot += a * ((v - self._v_prev) / dt_s - self._vdot)
         self._v_prev = v
-        out, self._tecs = tecs(sp.alt_m, self.airspeed_mps, s.alt_m, s.climb_mps, v, self._vdot, s.roll_rad,
-                               dt_s, self._tecs, self.tecs_params)
-        lim = self.limits
-        bank = max(-lim.bank_max_rad, min(lim.bank_max_rad, lat.bank_rad))
-        return AttitudeSetpoint(bank, out.pitch_rad, out.throttle), reached
+        if shaped:
+            h_ref, hdot_ff, _ = self.alt_shaper.update(alt_sp_m, s.t_s)
+            v_ref, vdot_ff, _ = self.speed_shaper.update(self.airspeed_mps, s.t_s)
+        else:
+            h_ref, hdot_ff, v_ref, vdot_ff = alt_sp_m, 0.0, self.airspeed_mps, 0.0
+        out, self._tecs = tecs(h_ref, v_ref, s.alt_m, s.climb_mps, v, self._vdot, s.roll_rad, dt_s, self._tecs,
+                               self.tecs_params, hdot_ff, vdot_ff)
+        return out
+
+    def _climb_out(self, s: NavState, dt_s: float) -> AttitudeSetpoint:
+        e0, n0, hdg = self._takeoff
+        lat = l1_track(e0, n0, e0 + TAKEOFF_LINE_M * math.sin(hdg), n0 + TAKEOFF_LINE_M * math.cos(hdg),
+                       s.east_m, s.north_m, s.vel_e_mps, s.vel_n_mps, self.l1)
+        self.setpoint = NavSetpoint("track", e0, n0, e0 + TAKEOFF_LINE_M * math.sin(hdg),
+                                    n0 + TAKEOFF_LINE_M * math.cos(hdg), self.altitude_m)
+        self.crosstrack_m = lat.crosstrack_m
+        out = self._tecs_step(self.altitude_m, s, dt_s)
+        bank = max(-TAKEOFF_BANK_MAX_RAD, min(TAKEOFF_BANK_MAX_RAD, lat.bank_rad))
+        return AttitudeSetpoint(bank, out.pitch_rad, self.tecs_params.thr_max)
 
 
 __all__ = ["Autopilot", "NavState"]

@@ -1,7 +1,8 @@
 """Commander: flight modes and failsafes.
 
-Modes (ArduPlane names): AUTO flies the mission, LOITER circles (the mission's end, or home), RTL flies
-home and circles there. Failsafes, checked every guidance tick:
+Modes (ArduPlane names): TAKEOFF climbs out from the launch at full throttle (then AUTO, or LOITER
+without a mission), AUTO flies the mission, LOITER circles (the mission's end, or home), RTL flies home
+and circles there. Failsafes, checked every guidance tick:
 
   * energy: RTL when E_left <= E_home (1 + margin) + E_reserve (cosim.flight.energy.rtl_due), E_home
     from the distance home, the forecast wind along the way and the cruise power;
@@ -18,7 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-AUTO, LOITER, RTL = "AUTO", "LOITER", "RTL"
+AUTO, LOITER, RTL, TAKEOFF = "AUTO", "LOITER", "RTL", "TAKEOFF"
 ALPHA_MAX_RAD = math.radians(18.0)  # CL_max at 14 deg; well past it the wing is stalled
 ALPHA_MIN_RAD = math.radians(-10.0)
 ALPHA_TIME_S = 2.0

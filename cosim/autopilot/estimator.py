@@ -1,19 +1,32 @@
 """Estimator: the navigation state the autopilot flies on.
 
-`Truth` passes the simulator's state through (the default: the co-simulation studies planners, not
-navigation errors). `GpsImuKalman` is a navigation filter (filterpy KalmanFilter), one per horizontal axis
-pair plus height, with the state
+`Truth` passes the simulator's state through unchanged (the co-simulation studies planners, not
+navigation errors, unless the scenario asks for the filter). `GpsImuKalman` is a navigation filter
+(filterpy KalmanFilter) over
 
-    x = [e, n, h, v_e, v_n, v_h]
+    x = [e, n, h, v_e, v_n, v_h]        (local east/north/up, m and m/s)
 
-predicted with the IMU's navigation-frame accelerations (a control input, u = [a_e, a_n, a_h]):
+Sensors, each with noise drawn only from the numpy Generator passed in:
 
-    x' = F x + B u,  F = [[I, dt I], [0, I]],  B = [[dt^2/2 I], [dt I]],  Q = B B^T sigma_acc^2
+  * IMU accelerometer: the aircraft's specific force in body axes f_b (JSBSim: g (Nx, Ny, -Nz) at the
+    CG), measured as f_m = f_b + b + w, with a constant bias b ~ N(0, sigma_b^2) per axis drawn once per
+    flight (a calibrated MEMS part, sigma_b 0.05 m/s^2 = 5 mg) and white noise w (sigma 0.1 m/s^2 per
+    20 Hz sample). AHRS attitude: truth plus white noise (sigma 0.5 deg).
+  * GPS at 5 Hz: position (sigma 1.5 m horizontal, 3 m vertical) and velocity (0.1 m/s); a u-blox
+    M8-class receiver.
+  * Barometer sampled every guidance tick: height, sigma 0.5 m (averaged over the GPS interval).
+  * Airspeed sensor (pitot): sigma 0.3 m/s, passed to TECS in the NavState.
 
-and updated with GPS position and velocity at 5 Hz (sigma 1.5 m horizontal, 3 m vertical, 0.1 m/s; a
-u-blox M8-class receiver) and the barometric height at every guidance tick (sigma 0.5 m). Airspeed and
-attitude come straight from the air-data and AHRS (noise sigma 0.3 m/s, 0.5 deg). Sensor noise only
-through the numpy Generator passed in.
+Prediction uses the measured specific force rotated to the navigation frame with the AHRS attitude plus
+gravity (a control input):
+
+    a_ned = C_nb(phi, theta, psi) f_m + (0, 0, g),     u = (a_e, a_n, a_up) = (a_ned[1], a_ned[0], -a_ned[2])
+    x' = F x + B u,  F = [[I, dt I], [0, I]],  B = [[dt^2/2 I], [dt I]],  Q = B B^T sigma_u^2
+
+with u the trapezoid mean of the previous and the current sample, and C_nb the body-to-NED rotation
+Rz(psi) Ry(theta) Rx(phi). GPS updates position and velocity (H = I), the barometer the height. The bias
+is left to the GPS velocity updates (over 0.2 s it moves the position by b dt^2 / 2 < 1 mm) and covered
+by sigma_u.
 """
 
 from __future__ import annotations
@@ -24,11 +37,43 @@ import numpy as np
 
 from cosim.autopilot import NavState
 
+G = 9.80665
+
+
+def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
+    """C_nb = Rz(psi) Ry(theta) Rx(phi): body (forward, right, down) to north/east/down, as row tuples."""
+    cf, sf = math.cos(roll_rad), math.sin(roll_rad)
+    ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
+    cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
+    return ((ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp),
+            (ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp),
+            (-st, sf * ct, cf * ct))
+
+
+def accel_enu_from_specific_force(f_body, roll_rad: float, pitch_rad: float,
+                                  yaw_rad: float) -> tuple[float, float, float]:
+    """Kinematic acceleration (east, north, up) from the body specific force: a_ned = C_nb f_b + (0, 0, g)."""
+    c = body_to_ned(roll_rad, pitch_rad, yaw_rad)
+    fx, fy, fz = f_body
+    an = c[0][0] * fx + c[0][1] * fy + c[0][2] * fz
+    ae = c[1][0] * fx + c[1][1] * fy + c[1][2] * fz
+    ad = c[2][0] * fx + c[2][1] * fy + c[2][2] * fz + G
+    return ae, an, -ad
+
+
+def specific_force_from_accel_enu(a_enu, roll_rad: float, pitch_rad: float,
+                                  yaw_rad: float) -> tuple[float, float, float]:
+    """The inverse: what a body-fixed accelerometer reads, f_b = C_nb^T (a_ned - (0, 0, g))."""
+    c = body_to_ned(roll_rad, pitch_rad, yaw_rad)
+    ae, an, au = a_enu
+    v = (an, ae, -au - G)
+    return tuple(c[0][i] * v[0] + c[1][i] * v[1] + c[2][i] * v[2] for i in range(3))
+
 
 class Truth:
     name = "truth"
 
-    def update(self, true: NavState, accel_enh=None) -> NavState:
+    def update(self, true: NavState, imu_body_mps2=None) -> NavState:
         return true
 
 
@@ -38,19 +83,23 @@ class GpsImuKalman:
     def __init__(self, rng: np.random.Generator, dt_s: float, gps_hz: float = 5.0,
                  gps_pos_sigma_m: float = 1.5, gps_alt_sigma_m: float = 3.0, gps_vel_sigma_mps: float = 0.1,
                  baro_sigma_m: float = 0.5, airspeed_sigma_mps: float = 0.3,
-                 attitude_sigma_rad: float = math.radians(0.5), accel_sigma_mps2: float = 0.3):
+                 attitude_sigma_rad: float = math.radians(0.5), accel_noise_mps2: float = 0.1,
+                 accel_bias_sigma_mps2: float = 0.05, process_sigma_mps2: float = 0.3):
         from filterpy.kalman import KalmanFilter
 
         self.rng = rng
         self.dt_s = dt_s
         self.gps_period_s = 1.0 / gps_hz
         self.sig = (gps_pos_sigma_m, gps_alt_sigma_m, gps_vel_sigma_mps, baro_sigma_m, airspeed_sigma_mps,
-                    attitude_sigma_rad, accel_sigma_mps2)
+                    attitude_sigma_rad, accel_noise_mps2)
+        self.accel_bias_mps2 = tuple(float(b) for b in rng.normal(0.0, accel_bias_sigma_mps2, 3))
         kf = KalmanFilter(dim_x=6, dim_z=6, dim_u=3)
         i3 = np.eye(3)
         kf.F = np.block([[i3, dt_s * i3], [np.zeros((3, 3)), i3]])
         kf.B = np.vstack([0.5 * dt_s * dt_s * i3, dt_s * i3])
-        kf.Q = kf.B @ kf.B.T * accel_sigma_mps2 ** 2 + np.eye(6) * 1e-6
+        # sigma_u covers the accelerometer noise and bias and the gravity leaked through the AHRS error
+        # (g sigma_att = 0.09 m/s^2), with margin for turbulence within a tick
+        kf.Q = kf.B @ kf.B.T * process_sigma_mps2 ** 2 + np.eye(6) * 1e-6
         kf.H = np.eye(6)
         kf.R = np.diag([gps_pos_sigma_m ** 2, gps_pos_sigma_m ** 2, gps_alt_sigma_m ** 2,
                         gps_vel_sigma_mps ** 2, gps_vel_sigma_mps ** 2, gps_vel_sigma_mps ** 2])
@@ -59,27 +108,76 @@ class GpsImuKalman:
         self._baro_H = np.array([[0, 0, 1.0, 0, 0, 0]])
         self._baro_R = np.array([[baro_sigma_m ** 2]])
         self._next_gps_s = 0.0
+        self._u_prev: tuple[float, float, float] | None = None
         self._init = False
+        self._q_sigma = process_sigma_mps2
+        self._F_dt = -1.0
 
-    def update(self, true: NavState, accel_enh) -> NavState:
-        kf, rng = self.kf, self.rng
-        sp, sa, sv, sb, sas, satt, sacc = self.sig
-        x_true = np.array([true.east_m, true.north_m, true.alt_m, true.vel_e_mps, true.vel_n_mps, true.climb_mps])
+    def _gps(self, true: NavState) -> np.ndarray:
+        sp, sa, sv = self.sig[:3]
+        x = np.array([true.east_m, true.north_m, true.alt_m, true.vel_e_mps, true.vel_n_mps, true.climb_mps])
+        return x + self.rng.normal(0.0, [sp, sp, sa, sv, sv, sv])
+
+    def update(self, true: NavState, imu_body_mps2) -> NavState:
+        """One guidance tick: the true state (for the GPS, baro, AHRS and pitot models) and the true body
+        specific force (m/s^2) the accelerometer measures.
+
+        The filter itself (filterpy predict + GPS and baro updates) runs at the GPS rate, as the
+        measurements arrive: between fixes the estimate is dead-reckoned tick by tick with the measured
+        acceleration, x_{k+1} = x_k + v_k dt + u dt^2 / 2, v_{k+1} = v_k + u dt, and at a fix the filter
+        predicts over the fix interval with the interval's mean acceleration (the same kinematics) before
+        the updates; the barometer samples of the interval are averaged into one update (sigma / sqrt(k)).
+        """
+        kf = self.kf
+        sb, sas, satt, sacc = self.sig[3:]
+        z = self.rng.normal(0.0, 1.0, 8)  # AHRS (3), accelerometer (3), barometer, pitot: one draw per tick
+        roll = true.roll_rad + satt * float(z[0])
+        pitch = true.pitch_rad + satt * float(z[1])
+        yaw = true.yaw_rad + satt * float(z[2])
+        b = self.accel_bias_mps2
+        f_m = (imu_body_mps2[0] + b[0] + sacc * float(z[3]), imu_body_mps2[1] + b[1] + sacc * float(z[4]),
+               imu_body_mps2[2] + b[2] + sacc * float(z[5]))
+        u = accel_enu_from_specific_force(f_m, roll, pitch, yaw)
+        baro = true.alt_m + sb * float(z[6])
         if not self._init:
-            kf.x = x_true + rng.normal(0.0, [sp, sp, sa, sv, sv, sv])
+            kf.x = self._gps(true)
             self._init = True
-            self._next_gps_s = true.t_s
+            self._next_gps_s = true.t_s + self.gps_period_s
+            self._x = [float(v) for v in kf.x]
+            self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
         else:
-            u = np.asarray(accel_enh, float) + rng.normal(0.0, sacc, 3)
-            kf.predict(u=u)
-        if true.t_s >= self._next_gps_s - 1e-9:
-            self._next_gps_s += self.gps_period_s
-            kf.update(x_true + rng.normal(0.0, [sp, sp, sa, sv, sv, sv]))
-        kf.update(np.array([true.alt_m + rng.normal(0.0, sb)]), R=self._baro_R, H=self._baro_H)
-        e, n, h, ve, vn, vh = (float(v) for v in kf.x)
-        att = rng.normal(0.0, satt, 3)
-        return NavState(true.t_s, e, n, h, ve, vn, vh, true.airspeed_mps + float(rng.normal(0.0, sas)),
-                        true.roll_rad + float(att[0]), true.pitch_rad + float(att[1]), true.yaw_rad + float(att[2]))
+            up, dt = self._u_prev, self.dt_s
+            x = self._x
+            for i in range(3):
+                a = 0.5 * (u[i] + up[i])
+                x[i] += x[i + 3] * dt + 0.5 * a * dt * dt
+                x[i + 3] += a * dt
+                self._u_sum[i] += a
+            self._baro_sum += baro
+            self._n += 1
+            if true.t_s >= self._next_gps_s - 1e-9:
+                self._next_gps_s += self.gps_period_s
+                self._fix(true)
+        self._u_prev = u
+        x = self._x
+        return NavState(true.t_s, x[0], x[1], x[2], x[3], x[4], x[5],
+                        true.airspeed_mps + sas * float(z[7]), roll, pitch, yaw)
+
+    def _fix(self, true: NavState) -> None:
+        kf, n = self.kf, self._n
+        t_int = n * self.dt_s
+        if self._F_dt != t_int:  # the fix interval in ticks is constant unless the rates do not divide
+            i3 = np.eye(3)
+            self._F = np.block([[i3, t_int * i3], [np.zeros((3, 3)), i3]])
+            self._B = np.vstack([0.5 * t_int * t_int * i3, t_int * i3])
+            self._Q = self._B @ self._B.T * self._q_sigma ** 2 / max(n, 1) + np.eye(6) * 1e-6 * n
+            self._F_dt = t_int
+        u_mean = np.array(self._u_sum) / n
+        kf.predict(u=u_mean, B=self._B, F=self._F, Q=self._Q)
+        kf.update(self._gps(true))
+        kf.update(np.array([self._baro_sum / n]), R=self._baro_R / n, H=self._baro_H)
+        self._x = [float(v) for v in kf.x]
+        self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
 
 
 def make(name: str, rng: np.random.Generator | None, dt_s: float):

@@ -33,10 +33,17 @@ TECS (Lambregts 1983; ArduPilot AP_TECS): specific total energy E = g h + V^2/2 
                + I_thr + K_roll (1/cos(phi) - 1)          (integrator on the Edot error)
     pitch = theta_trim + (Bdot_sp + K_p (Bdot_sp - Bdot)) / (V g) + I_pitch   (integrator on the Bdot error)
 
-Throttle moves the total energy, pitch trades height against speed. ruckig is not used: waypoints of a
-search keep one altitude, and the climb/sink clip with the energy time constant already gives smooth,
-rate-limited altitude and speed changes without a per-tick trajectory solve (which would cost more than the
-whole guidance step).
+Throttle moves the total energy, pitch trades height against speed. The climb and acceleration demands
+take the shaped setpoints' rates as feed-forward (hdot_ff, vdot_ff, below).
+
+Setpoint shaping (ruckig, Berscheid & Kroeger 2021): when the altitude or airspeed setpoint changes, a
+time-optimal jerk-limited trajectory from the current shaped state (x, xdot, xddot) to the new target at
+rest is computed once for that DoF,
+
+    -rate_min <= xdot <= rate_max,   |xddot| <= acc_max,   |xdddot| <= jerk_max,
+
+and sampled every guidance tick (`SetpointShaper`). TECS flies x(t) with xdot(t) as feed-forward. The solve
+runs only on a change (a few microseconds); a steady setpoint costs one comparison per tick.
 """
 
 from __future__ import annotations
@@ -168,10 +175,13 @@ class TecsOutput:
 
 
 def tecs(h_sp_m: float, v_sp_mps: float, h_m: float, hdot_mps: float, v_mps: float, vdot_mps2: float,
-         roll_rad: float, dt_s: float, st: TecsState, p: TecsParams = TecsParams()) -> tuple[TecsOutput, TecsState]:
-    """One TECS step: throttle from the total energy rate error, pitch from the energy balance rate error."""
-    hdot_sp = max(-p.sink_max_mps, min(p.climb_max_mps, (h_sp_m - h_m) / p.tau_h_s))
-    vdot_sp = max(-p.accel_max_mps2, min(p.accel_max_mps2, (v_sp_mps - v_mps) / p.tau_v_s))
+         roll_rad: float, dt_s: float, st: TecsState, p: TecsParams = TecsParams(), hdot_ff_mps: float = 0.0,
+         vdot_ff_mps2: float = 0.0) -> tuple[TecsOutput, TecsState]:
+    """One TECS step: throttle from the total energy rate error, pitch from the energy balance rate error.
+
+    hdot_ff / vdot_ff: the shaped setpoints' own rates, added to the demands before the clip."""
+    hdot_sp = max(-p.sink_max_mps, min(p.climb_max_mps, hdot_ff_mps + (h_sp_m - h_m) / p.tau_h_s))
+    vdot_sp = max(-p.accel_max_mps2, min(p.accel_max_mps2, vdot_ff_mps2 + (v_sp_mps - v_mps) / p.tau_v_s))
     v = max(v_mps, 5.0)
     edot_sp = G * hdot_sp + v * vdot_sp
     edot = G * hdot_mps + v * vdot_mps2
@@ -193,3 +203,78 @@ def tecs(h_sp_m: float, v_sp_mps: float, h_m: float, hdot_mps: float, v_mps: flo
         i_pitch = max(-0.2, min(0.2, st.i_pitch + p.ki_pitch * b_err * dt_s))
     pitch = max(p.pitch_min_rad, min(p.pitch_max_rad, pitch_raw))
     return TecsOutput(thr, pitch, hdot_sp, e_err), TecsState(i_thr, i_pitch)
+
+
+# --- setpoint shaping ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ShaperLimits:
+    rate_max: float  # per second, in the setpoint's unit
+    rate_min: float  # the (positive) limit on the falling rate
+    acc_max: float
+    jerk_max: float
+
+
+ALTITUDE_LIMITS = ShaperLimits(rate_max=2.0, rate_min=2.0, acc_max=0.5, jerk_max=0.5)  # m/s, m/s^2, m/s^3
+AIRSPEED_LIMITS = ShaperLimits(rate_max=0.8, rate_min=0.8, acc_max=0.5, jerk_max=1.0)
+
+
+def altitude_limits(p: TecsParams) -> ShaperLimits:
+    """Altitude shaping inside TECS's climb and sink limits (80 %: TECS keeps headroom to correct)."""
+    return ShaperLimits(0.8 * p.climb_max_mps, 0.8 * p.sink_max_mps, ALTITUDE_LIMITS.acc_max,
+                        ALTITUDE_LIMITS.jerk_max)
+
+
+class SetpointShaper:
+    """One-DoF jerk-limited setpoint (ruckig). `update(target, t)` returns (x, xdot, xddot) at time t."""
+
+    def __init__(self, limits: ShaperLimits):
+        from ruckig import InputParameter, Ruckig, Trajectory
+
+        self.limits = limits
+        self._otg = Ruckig(1)
+        self._inp = InputParameter(1)
+        self._inp.max_velocity = [limits.rate_max]
+        self._inp.min_velocity = [-limits.rate_min]
+        self._inp.max_acceleration = [limits.acc_max]
+        self._inp.max_jerk = [limits.jerk_max]
+        self._traj = Trajectory(1)
+        self._target: float | None = None
+        self._t0 = 0.0
+        self._state = (0.0, 0.0, 0.0)
+        self._moving = False
+        self.solves = 0
+
+    def reset(self, value: float) -> None:
+        """Hold value with no motion (a start, or a mode that flies its own setpoint)."""
+        self._target = value
+        self._state = (value, 0.0, 0.0)
+        self._moving = False
+
+    def update(self, target: float, t_s: float) -> tuple[float, float, float]:
+        if self._target is None:
+            self.reset(target)
+        elif target != self._target:
+            if self._moving:  # re-plan from where the shaped setpoint is now, with its rate and acceleration
+                self._sample(t_s)
+            x, v, a = self._state
+            inp = self._inp
+            inp.current_position, inp.current_velocity, inp.current_acceleration = [x], [v], [a]
+            inp.target_position, inp.target_velocity, inp.target_acceleration = [target], [0.0], [0.0]
+            self._otg.calculate(inp, self._traj)
+            self.solves += 1
+            self._target, self._t0, self._moving = target, t_s, True
+        if self._moving:
+            self._sample(t_s)
+        return self._state
+
+    def _sample(self, t_s: float) -> None:
+        tr = self._traj
+        dt = t_s - self._t0
+        if dt >= tr.duration:
+            self._state = (self._target, 0.0, 0.0)
+            self._moving = False
+            return
+        p, v, a = tr.at_time(dt)
+        self._state = (p[0], v[0], a[0])

@@ -12,6 +12,14 @@ towards; reference-jsbsim.md). Turbulence: MIL-F-8785C Dryden (turb-type 3) with
 low-altitude W20, see TURBULENCE_W20_MPS), seeded through
 simulation/randomseed from the run's Generator before run_ic.
 
+Start: in the air at search altitude, trimmed (start="air"), or start="takeoff": a catapult/hand launch
+from home at LAUNCH_HEIGHT_M and LAUNCH_AIRSPEED_MPS, wings level, and the autopilot's TAKEOFF climb-out at
+full throttle to the search altitude, then AUTO. JSBSim's trim and run_ic zero the wind, so a trimmed
+aircraft is re-initialised moving with the air mass (`_restart_in_wind`) instead of meeting the wind as a
+step gust at the first wind update.
+
+IMU: the estimator's accelerometer reads the specific force at the CG, g (Nx, Ny, -Nz) in body axes.
+
 Energy: the battery (aircraft.battery_for_endurance) is integrated from systems/propulsion/electrical-
 power-w (trapezoid at the guidance rate); the commander orders RTL when the energy left reaches what the
 way home needs against the forecast wind plus the battery's reserve (cosim.flight.energy).
@@ -26,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+from functools import lru_cache
 
 import numpy as np
 
@@ -50,7 +59,19 @@ TURBULENCE_SEVERITY = {"off": 0, "light": 3, "moderate": 4, "severe": 6}  # MIL-
 TURBULENCE_W20_MPS = {"off": 0.0, "light": 15 * 0.514444, "moderate": 30 * 0.514444, "severe": 45 * 0.514444}
 TURB_REF_ALT_M = 6.096  # 20 ft
 REF_REFRESH_M = 300.0
-STARTS = ("air",)
+STARTS = ("air", "takeoff")
+# Catapult or hand launch from the home point on the shore (JSBSim's ground plane, at 0 ft, is the sea
+# level): released wings level at 3 m with 1.25 x the 12 m/s stall speed, then the TAKEOFF climb-out.
+LAUNCH_HEIGHT_M = 3.0
+LAUNCH_AIRSPEED_MPS = 15.0
+
+
+@lru_cache(maxsize=32)
+def cruise_trim(airspeed_mps: float, altitude_m: float, battery_h: int) -> tuple[float, float, float]:
+    """(electrical power W, throttle, pitch rad) of the model trimmed in level cruise (a fresh instance)."""
+    fdm = ac.new_fdm()
+    t = ac.trim_cruise(fdm, airspeed_mps, altitude_m, ac.BATTERIES[battery_h])
+    return t["electrical_power_w"], t["throttle"], ac.get(fdm, "attitude/theta-rad")
 
 
 @dataclass(frozen=True)
@@ -94,7 +115,7 @@ class JSBSimFlight:
         if turbulence not in TURBULENCE_SEVERITY:
             raise ValueError(f"turbulence '{turbulence}' unknown; allowed: {', '.join(TURBULENCE_SEVERITY)}")
         if start not in STARTS:
-            raise ValueError(f"start '{start}' unknown; allowed: {', '.join(STARTS)} (takeoff is not modelled)")
+            raise ValueError(f"start '{start}' unknown; allowed: {', '.join(STARTS)}")
         if not 35.0 <= bank_max_deg <= 45.0:
             raise ValueError(f"bank_max_deg must be within 35..45, got {bank_max_deg}")
         self.frame_ref = frame
@@ -118,21 +139,26 @@ class JSBSimFlight:
 
         fdm = ac.new_fdm(1.0 / physics_hz)
         self.fdm = fdm
+        self.start = start
+        if start == "takeoff":
+            start_east_m, start_north_m = self.home
         lat, lon = frame.to_latlon(start_east_m, start_north_m)
         lat, lon = float(lat), float(lon)
         ac.put(fdm, "simulation/randomseed", seed)
         ac.put(fdm, "ic/lat-geod-deg", lat)
         ac.put(fdm, "ic/long-gc-deg", lon)
         self._t_steps = 0
-        we, wn = self._wind(lat, lon, self.altitude_m)
-        ac.put(fdm, "atmosphere/wind-east-fps", we / FT)
-        ac.put(fdm, "atmosphere/wind-north-fps", wn / FT)
-        ac.put(fdm, "atmosphere/wind-down-fps", 0.0)
+        h0, v0 = (LAUNCH_HEIGHT_M, LAUNCH_AIRSPEED_MPS) if start == "takeoff" else (self.altitude_m, self.airspeed_mps)
+        we, wn = self._wind(lat, lon, h0)
         self._wind_en = (we, wn)
-        trim = ac.trim_cruise(fdm, self.airspeed_mps, self.altitude_m, self.battery, start_heading_deg)
+        trim = ac.trim_cruise(fdm, v0, h0, self.battery, start_heading_deg)
         self.trim = trim
-        self.cruise_power_w = trim["electrical_power_w"]
         theta0 = ac.get(fdm, "attitude/theta-rad")
+        if start == "takeoff":  # TECS and the energy budget work from the cruise trim, not the launch
+            hours = next(h for h, b in ac.BATTERIES.items() if b is self.battery)
+            self.cruise_power_w, thr_cruise, theta_cruise = cruise_trim(self.airspeed_mps, self.altitude_m, hours)
+        else:
+            self.cruise_power_w, thr_cruise, theta_cruise = trim["electrical_power_w"], trim["throttle"], theta0
         if we or wn:
             self._restart_in_wind(start_heading_deg, theta0, we, wn)
         if TURBULENCE_SEVERITY[turbulence]:
@@ -150,7 +176,7 @@ class JSBSimFlight:
             "position/lat-geod-deg", "position/long-gc-deg", "position/h-agl-ft", "velocities/v-north-fps",
             "velocities/v-east-fps", "velocities/v-down-fps", "velocities/vtrue-fps", "attitude/phi-rad",
             "attitude/theta-rad", "attitude/psi-rad", "aero/alpha-rad", "velocities/p-rad_sec",
-            ac.ELECTRICAL_POWER_W)]
+            ac.ELECTRICAL_POWER_W, "accelerations/Nx", "accelerations/Ny", "accelerations/Nz")]
         self._wow = [node(n).get_double_value for n in ac.CONTACT_WOW]
         self._set_roll = node(_ctl.ROLL_CMD).set_double_value
         self._set_pitch = node(_ctl.PITCH_CMD).set_double_value
@@ -163,10 +189,12 @@ class JSBSimFlight:
         ac.put(fdm, _ctl.ROLL_CMD, 0.0)
         ac.put(fdm, _ctl.HOLD, 0.0)
         ac.put(fdm, _ctl.ENABLED, 1.0)
-        tp = TecsParams(thr_cruise=trim["throttle"], pitch_trim_rad=theta0)
+        tp = TecsParams(thr_cruise=thr_cruise, pitch_trim_rad=theta_cruise)
         lim = _ctl.AttitudeLimits(bank_max_rad=math.radians(bank_max_deg))
         self.autopilot = Autopilot(self.airspeed_mps, self.altitude_m, self.battery, self.home, area_half_size_m,
                                    loiter_radius_m, tecs_params=tp, limits=lim)
+        if start == "takeoff":
+            self.autopilot.start_takeoff(start_east_m, start_north_m, math.radians(start_heading_deg))
         self.estimator = _est.make(estimator, est_rng, self.dt_tick_s)
         self.energy_left_wh = self.battery.energy_wh
         self._p_prev_w = self._rd[12]()
@@ -175,13 +203,13 @@ class JSBSimFlight:
         self._next_wind_s = self.wind_update_s
         self._energy_home_wh = 0.0
         self._update_energy_home(start_east_m, start_north_m)
-        self._prev_vel = None
         self._complete_signalled = False
         self._exhausted = False
         self.roll_override_rad: float | None = None  # tests and manoeuvres: hold this bank instead of L1
         self.end_reason: str | None = None
         self.failure: str | None = None
         self._state = self._read()
+        self.estimate: NavState = self._state  # what the autopilot flew on in the last tick
         self._pose = self._pose_of(self._state)
 
     def _restart_in_wind(self, heading_deg: float, theta_rad: float, we: float, wn: float) -> None:
@@ -339,14 +367,11 @@ class JSBSimFlight:
             if ap.home_reached:
                 self._end(reason=f"{ap.commander.rtl_reason}: returned home")
                 return None
-            # estimator -> autopilot -> JSBSim
-            if self._prev_vel is None:
-                acc = (0.0, 0.0, 0.0)
-            else:
-                pv = self._prev_vel
-                acc = ((s.vel_e_mps - pv[0]) / dt, (s.vel_n_mps - pv[1]) / dt, (s.climb_mps - pv[2]) / dt)
-            self._prev_vel = (s.vel_e_mps, s.vel_n_mps, s.climb_mps)
-            est = self.estimator.update(s, acc)
+            # estimator -> autopilot -> JSBSim; the accelerometer reads the specific force at the CG,
+            # body axes: JSBSim's load factors times g (Nz is positive up, body z is down)
+            imu = (rd[13]() * ac.G0, rd[14]() * ac.G0, -rd[15]() * ac.G0)
+            est = self.estimator.update(s, imu)
+            self.estimate = est
             sp, r = ap.update(est, dt)
             reached += r
             self._set_roll(sp.roll_rad if self.roll_override_rad is None else self.roll_override_rad)

@@ -9,6 +9,9 @@ guidance rate with the same estimator, navigator, L1 guidance, commander and bat
     h_dot    = clip((h_sp - h) / tau_h, -sink_max, climb_max)   (TECS's climb demand, flown exactly)
     ground velocity = V (sin psi, cos psi) + wind               (wind at altitude from the forcing)
 
+Start in the air at search altitude, or `start="takeoff"`: launched from home at 3 m and 15 m/s, then the
+autopilot's TAKEOFF climb-out (climbing at TECS's climb limit).
+
 Power: P = P_cruise / cos(phi)^1.5 + m g max(h_dot, 0) / 0.53, with P_cruise the JSBSim model's trimmed
 level electrical power at this airspeed, altitude and battery (trimmed once and cached). The 1.5 power
 is level-turn induced drag at constant speed (D ~ n^2 dominates near best L/D; n = 1/cos phi; power to
@@ -33,7 +36,7 @@ from cosim.autopilot.navigator import LOITER_RADIUS_M
 from cosim.flight import Frame
 from cosim.flight import aircraft as ac
 from cosim.flight import energy as _energy
-from cosim.flight.jsbsim import Pose, _check_rates, square_footprint
+from cosim.flight.jsbsim import LAUNCH_AIRSPEED_MPS, LAUNCH_HEIGHT_M, STARTS, Pose, _check_rates, square_footprint
 from cosim.geo import LocalFrame
 
 THRUST_TO_BATTERY = 0.75 * 0.70
@@ -59,8 +62,8 @@ class PointMassFlight:
                  estimator: str = "truth", loiter_radius_m: float = LOITER_RADIUS_M,
                  wind_update_s: float = 5.0, bank_max_deg: float = 40.0):
         _check_rates(physics_hz, guidance_hz, frame_hz)  # physics_hz unused: integration at guidance rate
-        if start != "air":
-            raise ValueError(f"start '{start}' unknown; allowed: air (takeoff is not modelled)")
+        if start not in STARTS:
+            raise ValueError(f"start '{start}' unknown; allowed: {', '.join(STARTS)}")
         if not 35.0 <= bank_max_deg <= 45.0:
             raise ValueError(f"bank_max_deg must be within 35..45, got {bank_max_deg}")
         self.frame_ref = frame
@@ -90,6 +93,10 @@ class PointMassFlight:
         self.psi = math.radians(start_heading_deg)
         self.phi = 0.0
         self.v = self.airspeed_mps
+        if start == "takeoff":  # launched from home, the same climb-out as the JSBSim model
+            self.e, self.n = self.home
+            self.h, self.v = LAUNCH_HEIGHT_M, LAUNCH_AIRSPEED_MPS
+            self.autopilot.start_takeoff(self.e, self.n, self.psi)
         self.hdot = 0.0
         self._wind_en = self._wind(self.e, self.n)
         self._next_wind_s = wind_update_s
@@ -103,6 +110,7 @@ class PointMassFlight:
         self.failure: str | None = None
         self.roll_override_rad: float | None = None
         self._pose = self._pose_now()
+        self.estimate = self._truth()  # what the autopilot flew on in the last tick
 
     @property
     def t_s(self) -> float:
@@ -192,10 +200,14 @@ class PointMassFlight:
                 self._exhausted = True
                 self.end_reason = f"{ap.commander.rtl_reason}: returned home"
                 return None
+            # the point mass's accelerometer: its own kinematic acceleration (velocity change over the last
+            # tick) seen as a body-axis specific force
             acc = (0.0, 0.0, 0.0) if prev_vel is None else tuple((a - b) / dt for a, b in zip(
                 (s.vel_e_mps, s.vel_n_mps, s.climb_mps), prev_vel))
             prev_vel = (s.vel_e_mps, s.vel_n_mps, s.climb_mps)
-            sp, r = ap.update(self.estimator.update(s, acc), dt)
+            imu = _est.specific_force_from_accel_enu(acc, s.roll_rad, s.pitch_rad, s.yaw_rad)
+            self.estimate = self.estimator.update(s, imu)
+            sp, r = ap.update(self.estimate, dt)
             reached += r
             phi_c = sp.roll_rad if self.roll_override_rad is None else self.roll_override_rad
             h_sp = ap.setpoint.alt_m if ap.setpoint is not None else self.altitude_m
