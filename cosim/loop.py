@@ -279,13 +279,19 @@ def _make_model(sc: Scenario, instance: _drift.Instance, flight: str, grid: Cell
     fov = sc.uav.camera_fov_deg
     camera = Camera(fov, fov, mounting=sc.uav.camera_mount)
 
+    last: dict = {}  # the previous frame's pose and projection, reused by the next frame
+
     def footprint(prev, pose):
         """What the camera newly covers between the previous frame's pose and this one (attitude-true)."""
         cur = CameraPose(pose.east_m, pose.north_m, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
         if prev is None or prev is pose:
-            return frame_coverage(camera, None, cur)
+            coverage, _ = frame_coverage(camera, None, cur)
+            return coverage
         before = CameraPose(prev.east_m, prev.north_m, prev.alt_m, prev.roll_rad, prev.pitch_rad, prev.yaw_rad)
-        return frame_coverage(camera, before, cur)
+        reuse = last.get("projection") if last.get("pose") == before else None
+        coverage, last["projection"] = frame_coverage(camera, before, cur, reuse)
+        last["pose"] = cur
+        return coverage
 
     return make_flight(flight, frame=instance.frame, start_time=sc.start_time, forcing=_forcing.build(sc),
                        airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m,

@@ -455,10 +455,13 @@ class NewCoverage:
         return self.swept.corners()
 
 
-def frame_coverage(camera: Camera, prev_pose: Pose | None, pose: Pose) -> NewCoverage:
-    """The area one sensor frame newly covers (see NewCoverage)."""
-    swept = frame_footprint(camera, prev_pose, pose)
+def frame_coverage(camera: Camera, prev_pose: Pose | None, pose: Pose,
+                   prev_projection: GroundProjection | None = None) -> tuple[NewCoverage, GroundProjection]:
+    """The area one sensor frame newly covers (see NewCoverage), and this frame's projection so the next
+    frame can reuse it as its `prev_projection` instead of projecting the same pose again."""
+    now = camera.project(pose)
     if prev_pose is None:
-        return NewCoverage(swept, None)
-    before = camera.project(prev_pose)
-    return NewCoverage(swept, PolygonFootprint(before.corners_en, degraded=before.degraded))
+        return NewCoverage(PolygonFootprint(now.corners_en, degraded=now.degraded), None), now
+    before = prev_projection if prev_projection is not None else camera.project(prev_pose)
+    swept = swept_footprint(before.corners_en, now.corners_en, degraded=before.degraded or now.degraded)
+    return NewCoverage(swept, PolygonFootprint(before.corners_en, degraded=before.degraded)), now

@@ -105,8 +105,12 @@ class GpsImuKalman:
                         gps_vel_sigma_mps ** 2, gps_vel_sigma_mps ** 2, gps_vel_sigma_mps ** 2])
         kf.P = np.eye(6) * 10.0
         self.kf = kf
-        self._baro_H = np.array([[0, 0, 1.0, 0, 0, 0]])
-        self._baro_R = np.array([[baro_sigma_m ** 2]])
+        # One update per fix: the GPS fix (6) and the interval's mean barometer height (1) stacked, so
+        # filterpy inverts one 7x7 innovation covariance instead of a 6x6 and a 1x1 (half the cost).
+        self._fix_H = np.vstack([np.eye(6), [[0, 0, 1.0, 0, 0, 0]]])
+        self._fix_R = np.zeros((7, 7))
+        self._fix_R[:6, :6] = kf.R
+        self._baro_var_m2 = baro_sigma_m ** 2
         self._next_gps_s = 0.0
         self._u_prev: tuple[float, float, float] | None = None
         self._init = False
@@ -174,8 +178,8 @@ class GpsImuKalman:
             self._F_dt = t_int
         u_mean = np.array(self._u_sum) / n
         kf.predict(u=u_mean, B=self._B, F=self._F, Q=self._Q)
-        kf.update(self._gps(true))
-        kf.update(np.array([self._baro_sum / n]), R=self._baro_R / n, H=self._baro_H)
+        self._fix_R[6, 6] = self._baro_var_m2 / n
+        kf.update(np.append(self._gps(true), self._baro_sum / n), R=self._fix_R, H=self._fix_H)
         self._x = [float(v) for v in kf.x]
         self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
 

@@ -1,0 +1,47 @@
+"""The whole co-simulation against bare JSBSim, in one process and one run.
+
+Bare: the trimmed sar_uav stepped by fdm.run() alone (the ceiling). Full loop: `cosim.loop.run` on a
+paper-10km instance with two targets of 10,000 particles each, the bnb35 planner, the JSBSim aircraft with
+the kalman estimator and the attitude-true camera, the belief update every frame; the truth is hidden so
+the search flies until the battery's reserve sends it home. Prints physics steps per second of both, their
+ratio (issue 3's target: >= 0.5), and the real-time factor (target: >= 300 x on one core).
+
+    python benchmarks/bench_cosim.py
+"""
+
+from __future__ import annotations
+
+import time
+
+from cosim import drift, loop, scenario
+from cosim.campaign import _preload
+from cosim.flight import aircraft as ac
+
+PHYSICS_HZ = 120
+
+_preload()
+sc = scenario.load("paper-10km").with_overrides(
+    targets={"count": 2}, uav={"endurance_s": 3600.0}, search={"flight": "jsbsim", "planner": "bnb35"})
+inst = drift.make_instance(sc, 1)
+cloud = drift.drift(inst)
+for k in range(cloud.n_targets):
+    cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+
+fdm = ac.new_fdm(1.0 / PHYSICS_HZ)
+ac.trim_cruise(fdm, 18.0, 100.0, ac.battery_for_endurance(3600.0))
+n = 60 * PHYSICS_HZ
+t0 = time.perf_counter()
+for _ in range(n):
+    fdm.run()
+bare = n / (time.perf_counter() - t0)
+
+t0 = time.perf_counter()
+res = loop.run(sc, instance=inst, drift_result=cloud)
+wall = time.perf_counter() - t0
+full = res.sim_time_s * PHYSICS_HZ / wall
+print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time)")
+print(f"full loop:            {full:9.0f} steps/s ({res.sim_time_s / wall:6.0f} x real time): "
+      f"{res.sim_time_s:.0f} s flown in {wall:.1f} s wall, planner {res.planner_wall_s:.2f} s, "
+      f"{len(res.track['t_s'])} sensor frames, ended: {res.end_reason}")
+print(f"ratio full / bare:    {full / bare:9.2f}  (target >= 0.5)")
+print(f"2 h search:           {7200.0 / (res.sim_time_s / wall):9.1f} s wall (target >= 300 x real time)")
