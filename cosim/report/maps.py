@@ -43,6 +43,12 @@ def plot_run(result, path) -> None:
         ax.plot(truth[-1, 0] / 1e3, truth[-1, 1] / 1e3, "kx", ms=7, zorder=5)
         xs += [np.percentile(e1, [1, 99]), np.percentile(e0, [1, 99])]
         ys += [np.percentile(n1, [1, 99]), np.percentile(n0, [1, 99])]
+    if result.footprints:  # flying models: what the attitude-true camera swept, frame by frame
+        from matplotlib.collections import PolyCollection
+
+        polys = [np.asarray(c, float) / 1e3 for _, c in result.footprints[::2]]
+        ax.add_collection(PolyCollection(polys, facecolors="gold", edgecolors="none", alpha=0.08, zorder=2.5,
+                                         label="camera footprints"))
     ax.plot(tr["east_m"] / 1e3, tr["north_m"] / 1e3, "-", c="crimson", lw=0.8, zorder=3, label="UAV track")
     ax.plot(0, 0, "^", c="k", ms=9, zorder=6, label="takeoff")
     for f in result.finds:
@@ -72,8 +78,12 @@ def plot_run(result, path) -> None:
     handles, labels = ax.get_legend_handles_labels()
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], ls="", marker="o", ms=5, c=h.get_facecolor()[0]) if hasattr(h, "get_offsets") else h
-               for h in handles]
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color="gold", alpha=0.4) if isinstance(h, PolyCollection)
+               else Line2D([], [], ls="", marker="o", ms=5, c=h.get_facecolor()[0]) if hasattr(h, "get_offsets")
+               else h for h in handles]
     handles.append(Line2D([], [], ls="--", c="k", marker="x"))
     labels.append("hidden truth (x: at the end)")
     ax.legend(handles, labels, loc="best", fontsize=7)
