@@ -32,6 +32,16 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, help="instance seed (default: the scenario's seed)")
     r.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<seed>-<planner>/)")
     r.add_argument("--no-map", action="store_true", help="skip map.png")
+    r.add_argument("--mavlink", action="append", metavar="URL",
+                   help="extra MAVLink link for an external ground station (flying models), e.g. "
+                        "udpout:127.0.0.1:14550; may be repeated")
+    r.add_argument("--realtime", type=float, metavar="FACTOR",
+                   help="pace the simulation at FACTOR x wall time (default: as fast as it goes)")
+
+    h = sub.add_parser("rehearse", help="fly a QGroundControl .plan or WPL 110 file with the JSBSim aircraft")
+    h.add_argument("plan", type=Path)
+    h.add_argument("--scenario", help="scenario for wind and aircraft (default: the demo's)")
+    h.add_argument("--out", type=Path, help="output folder (default runs/rehearse-<plan name>/)")
 
     c = sub.add_parser("campaign", help="many seeded instances x planners on the same clouds: the paper's table")
     c.add_argument("scenario")
@@ -81,7 +91,16 @@ def cmd_run(args) -> int:
     _check_flight(flight)
     if args.seed is not None and args.seed < 0:
         raise UsageError("--seed: must be a non-negative integer")
-    result = loop.run(sc, planner=planner, flight=flight, seed=args.seed)
+    if getattr(args, "realtime", None) is not None and args.realtime <= 0:
+        raise UsageError("--realtime: must be a positive factor (e.g. 1 for real time, 10 for ten times faster)")
+    if (getattr(args, "mavlink", None) or getattr(args, "realtime", None)) and flight == "grid":
+        raise UsageError("--mavlink/--realtime: need a flying model (--flight pointmass or jsbsim); the grid "
+                         "model has no autopilot to talk to")
+    for url in getattr(args, "mavlink", None) or []:
+        if not url.startswith(("udpout:", "udpin:", "tcpout:", "tcpin:", "udp:", "tcp:")):
+            raise UsageError(f"--mavlink: '{url}' is not a MAVLink URL; use e.g. udpout:127.0.0.1:14550")
+    result = loop.run(sc, planner=planner, flight=flight, seed=args.seed, live=getattr(args, "mavlink", None),
+                      realtime=getattr(args, "realtime", None))
     out = args.out or default_run_dir(sc.name, result.instance.seed, planner, flight)
     write_run(result, out, with_map=not getattr(args, "no_map", False))
     s = result.summary()
@@ -104,7 +123,8 @@ def _print_run(s: dict, out: Path) -> None:
         print(f"  energy used {s['energy_used_wh']:.0f} Wh, left {s['energy_left_wh']:.0f} Wh")
     if s["status"] != "ok":
         print(f"  run FAILED: {s['failure']}")
-    print(f"  results in {out}/ (summary.json, track.csv, map.png{', footprints.csv' if s['flight'] != 'grid' else ''})")
+    files = sorted(p.name for p in Path(out).iterdir())
+    print(f"  results in {out}/ ({', '.join(files)})")
 
 
 def cmd_campaign(args) -> int:
@@ -145,11 +165,36 @@ def _write_campaign(out: Path, rows: list[dict], text: str) -> None:
         os.replace(tmp, out / name)
 
 
+def cmd_rehearse(args) -> int:
+    from cosim import rehearse as _rehearse
+    from cosim.resources import data_dir
+
+    sc = _load(args.scenario or str(data_dir("scenarios") / "demo.toml"))
+    if not args.plan.is_file():
+        raise ScenarioError(args.plan, None, "plan file not found; give a QGroundControl .plan or a QGC WPL 110 file")
+    out = args.out or Path("runs") / f"rehearse-{args.plan.stem}"
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    import shutil
+
+    try:
+        report = _rehearse.rehearse(args.plan, sc, tmp)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    for key, value in report.items():
+        if not isinstance(value, (list, dict)):
+            print(f"  {key}: {value}")
+    print(f"  results in {out}/")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from cosim.resources import data_dir
 
     args.scenario = str(data_dir("scenarios") / "demo.toml")
-    args.planner = args.flight = args.seed = None
+    args.planner = args.flight = args.seed = args.mavlink = args.realtime = None
     args.no_map = False
     print("cosim demo: drifting the demo scenario with OpenDrift and searching it (first start loads "
           "OpenDrift and its landmask, about 20 s)...")
@@ -159,7 +204,7 @@ def cmd_demo(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": cmd_run, "campaign": cmd_campaign, "demo": cmd_demo}[args.command](args)
+        return {"run": cmd_run, "campaign": cmd_campaign, "demo": cmd_demo, "rehearse": cmd_rehearse}[args.command](args)
     except ScenarioError as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)
         return 2

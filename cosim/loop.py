@@ -62,6 +62,7 @@ class RunResult:
     footprints: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (t_s, corners east/north)
     energy_start_wh: float | None = None
     failure: str | None = None
+    mission_log: object | None = None  # the MAVLink layer's MissionLog (flying models), for the exports
 
     def summary(self) -> dict:
         sc = self.scenario
@@ -130,8 +131,15 @@ def _views(result: _drift.DriftResult, belief: Belief):
 
 
 def run(scenario: Scenario, planner: str | None = None, flight: str | None = None, seed: int | None = None,
-        drift_result: _drift.DriftResult | None = None, instance: _drift.Instance | None = None) -> RunResult:
-    """Fly one scenario instance with one planner and flight model; the drift is cached per instance."""
+        drift_result: _drift.DriftResult | None = None, instance: _drift.Instance | None = None,
+        live: list[str] | None = None, realtime: float | None = None) -> RunResult:
+    """Fly one scenario instance with one planner and flight model; the drift is cached per instance.
+
+    The flying models get their missions as real MAVLink missions: MAVSDK (ground station) uploads every
+    plan over UDP on loopback to our vehicle endpoint, whose committed mission is what the navigator flies
+    (cosim.mavlink.layer). `live` adds outgoing links for an external ground station and `realtime` paces
+    the simulation at that many times wall time (None: as fast as it goes).
+    """
     wall0 = time.perf_counter()
     planner = planner or scenario.search.planner
     flight = flight or scenario.search.flight
@@ -147,6 +155,23 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     home = (0.0, 0.0)  # the takeoff is the frame origin
     model = _make_model(sc, instance, flight, grid, home)
     flying = flight != "grid"
+    if flying:
+        from cosim.mavlink.layer import MavlinkMissionLayer, Pacer
+
+        model = MavlinkMissionLayer(model, instance.frame, home, altitude_m=sc.uav.altitude_m,
+                                    airspeed_mps=sc.uav.airspeed_mps, area_half_size_m=sc.search.grid_size_m / 2.0,
+                                    start_time=sc.start_time, live=live)
+        pacer = Pacer(realtime)
+    try:
+        return _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0,
+                    pacer if flying and realtime else None)
+    finally:
+        if flying:
+            model.close()
+
+
+def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, planner: str, flight: str, plan_obj,
+         model, grid: CellGrid, home: tuple[float, float], flying: bool, wall0: float, pacer) -> RunResult:
     pod = sc.search.detection.pod
     detector = Detector(pod, _drift.stream(instance.seed, "sensor"))
     turn_radius_m = sc.uav.airspeed_mps**2 / (G0_MPS2 * math.tan(math.radians(PLANNING_BANK_DEG))) if flying else 0.0
@@ -242,6 +267,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         idle = 0
         frame_dt_s = nxt.t_s - frame.t_s
         frame = nxt
+        if pacer is not None:
+            pacer.wait_until(frame.t_s)
         record(frame)
         found = sense(frame, frame_dt_s)
         if not belief.active():
@@ -267,7 +294,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     failure = getattr(model, "failure", None)
     return RunResult(sc, instance, result, planner, flight, metrics, track_cols, finds, n_plans, end_reason, t_end,
                      time.perf_counter() - wall0, planner_wall, status="failed" if failure else "ok", labels=labels,
-                     weights=belief.weights, footprints=footprints, energy_start_wh=energy_start, failure=failure)
+                     weights=belief.weights, footprints=footprints, energy_start_wh=energy_start, failure=failure,
+                     mission_log=getattr(model, "log", None) if flying else None)
 
 
 def _make_model(sc: Scenario, instance: _drift.Instance, flight: str, grid: CellGrid, home: tuple[float, float]):

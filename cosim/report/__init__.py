@@ -61,6 +61,10 @@ def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
         write_track_csv(result, tmp / "track.csv")
         if result.footprints:
             write_footprints_csv(result, tmp / "footprints.csv")
+        from cosim.export import write_exports
+
+        # mission.plan, flown.plan, mission.waypoints, flight.tlog (flying models) and the GeoJSON files
+        write_exports(result, tmp, getattr(result, "mission_log", None))
         if with_map:
             from cosim.report.maps import plot_run
 

@@ -1,0 +1,295 @@
+"""The mission layer: puts a real MAVLink link between the loop and a flying model.
+
+`MavlinkMissionLayer` wraps a flight model and looks like one. `set_waypoints` turns the planner's
+waypoints into mission items, uploads them with MAVSDK (ground-station side) over UDP on loopback to our
+vehicle endpoint, starts the mission the first time, and only what the vehicle committed reaches the wrapped
+model's navigator. Transfers are lockstep: the loop thread blocks in MAVSDK (wall clock) while the vehicle
+thread answers, so no simulated time passes. Each frame streams telemetry, MISSION_CURRENT and
+MISSION_ITEM_REACHED, and commands from any ground station (RTL, mode, set current, a new mission from an
+external GCS on the live link) are applied between frames on the loop thread.
+
+It records what the exports need in `log` (a `MissionLog`): every upload, what became active when, which
+items were reached, the fence, rally and home, and the `.tlog` of every frame both ways.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import time
+from dataclasses import dataclass, field
+
+from cosim.mavlink.gcs import GroundStation
+from cosim.mavlink.tlog import TlogRecorder, past_epoch_s
+from cosim.mavlink.vehicle import Telemetry, UdpVehicleLink, Vehicle, free_udp_port
+from cosim.mission import FENCE, MISSION, POSITION_COMMANDS, RALLY, Item, NavMission, fence_items, items_to_waypoints, rally_items, \
+    waypoints_to_items
+
+# Rates on simulated time: a GCS watching at real time sees 1 Hz position, and the per-frame cost stays small
+TELEMETRY_FAST_PERIOD_S = 1.0  # position, attitude, HUD
+TELEMETRY_SLOW_PERIOD_S = 5.0  # status, battery, home, MISSION_CURRENT
+
+
+@dataclass
+class Activation:
+    t_s: float
+    upload: int  # index into MissionLog.uploads
+    start_seq: int  # the item the navigator started from
+
+
+@dataclass
+class MissionLog:
+    """What the mission layer did, for the exports."""
+
+    frame: object  # LocalFrame
+    home: tuple[float, float]
+    home_alt_amsl_m: float
+    cruise_speed_mps: float
+    uploads: list[tuple[float, list[Item]]] = field(default_factory=list)  # (t_s, items) committed
+    activations: list[Activation] = field(default_factory=list)
+    reached: list[tuple[float, int, int]] = field(default_factory=list)  # (t_s, upload, seq)
+    fence: list[Item] = field(default_factory=list)
+    rally: list[Item] = field(default_factory=list)
+    end_rtl: bool = False  # the flight ended returning home
+    transfers: list = field(default_factory=list)  # UploadReport per transfer
+    tlog: TlogRecorder | None = None
+
+    def flown_items(self) -> list[Item]:
+        """The items the aircraft executed across all replans, in order: of each activation, the items from
+        where it started up to the last one reached (the current one for the last activation), ending
+        with RTL if the flight ended returning home."""
+        out: list[Item] = []
+        for k, act in enumerate(self.activations):
+            items = self.uploads[act.upload][1]
+            t_end = self.activations[k + 1].t_s if k + 1 < len(self.activations) else math.inf
+            seqs = [s for (t, u, s) in self.reached if u == act.upload and act.t_s <= t <= t_end]
+            last = max(seqs) if seqs else act.start_seq - 1
+            if k + 1 == len(self.activations):  # add the item it was flying to when it ended
+                nxt = next((i for i in range(max(last + 1, act.start_seq), len(items))
+                            if items[i].command in POSITION_COMMANDS), None)
+                last = nxt if nxt is not None else last
+            for it in items[:act.start_seq]:  # settings that stay in force (speed) before the start
+                if it.command == 178 and not any(o.command == 178 for o in out[-1:]):
+                    out.append(it)
+            out.extend(items[act.start_seq:last + 1])
+        out = [it for it in out if it.command != 20]  # RTL only where it really happened (below)
+        if self.end_rtl:
+            out.append(Item(0, 2, 20))
+        return [Item(i, it.frame, it.command, 1 if i == 0 else 0, it.autocontinue, it.param1, it.param2,
+                     it.param3, it.param4, it.x, it.y, it.z, it.mission_type) for i, it in enumerate(out)]
+
+    @property
+    def first_mission(self) -> list[Item]:
+        return self.uploads[0][1] if self.uploads else []
+
+
+class Pacer:
+    """Paces simulated time at `factor` x wall time (live link); factor <= 0 or None: as fast as possible."""
+
+    def __init__(self, factor: float | None):
+        self.factor = factor
+        self._wall0: float | None = None
+        self._sim0 = 0.0
+
+    def wait_until(self, sim_t_s: float) -> None:
+        if not self.factor or self.factor <= 0:
+            return
+        now = time.perf_counter()
+        if self._wall0 is None:
+            self._wall0, self._sim0 = now, sim_t_s
+            return
+        due = self._wall0 + (sim_t_s - self._sim0) / self.factor
+        if due > now:
+            time.sleep(due - now)
+
+
+class MavlinkMissionLayer:
+    def __init__(self, model, frame, home: tuple[float, float] = (0.0, 0.0), *, altitude_m: float | None = None,
+                 airspeed_mps: float | None = None, area_half_size_m: float | None = None,
+                 home_alt_amsl_m: float = 0.0, start_time=None, live: list[str] | str | None = None,
+                 takeoff: bool | None = None, connect_timeout_s: float = 10.0, drop=None):
+        self.model = model
+        self.geo = frame
+        self.home = (float(home[0]), float(home[1]))
+        self.altitude_m = float(altitude_m if altitude_m is not None else getattr(model, "altitude_m", 100.0))
+        self.airspeed_mps = airspeed_mps if airspeed_mps is not None else getattr(model, "airspeed_mps", None)
+        self.area_half_size_m = area_half_size_m
+        self.takeoff = (getattr(model, "mode", "") == "TAKEOFF") if takeoff is None else takeoff
+        lat, lon = frame.to_latlon(*self.home)
+        self.home_alt_amsl_m = home_alt_amsl_m
+        self.tlog = TlogRecorder(past_epoch_s(start_time))
+        self.log = MissionLog(frame, self.home, home_alt_amsl_m, float(self.airspeed_mps or 0.0), tlog=self.tlog)
+        self._events: queue.SimpleQueue = queue.SimpleQueue()
+        self.vehicle = Vehicle(on_commit=lambda t, items: self._events.put(("commit", t, items)),
+                               on_command=lambda name, arg: self._events.put(("command", name, arg)),
+                               record=self.tlog.record, drop=drop)
+        self.vehicle.home = (float(lat), float(lon), home_alt_amsl_m)
+        port = free_udp_port()
+        live = [live] if isinstance(live, str) else list(live or [])
+        self.link = UdpVehicleLink(self.vehicle, [f"udpout:127.0.0.1:{port}", *live]).start()
+        try:
+            self.gcs = GroundStation(f"udpin://127.0.0.1:{port}", connect_timeout_s=connect_timeout_s)
+        except Exception:
+            self.link.close()
+            raise
+        self._nav: NavMission | None = None
+        self._nav_upload = -1
+        self._wp_index = 0
+        self._started = False
+        self._next_slow_s = -math.inf
+        self._next_fast_s = -math.inf
+        self._last_frame = None
+        self._closed = False
+        self.transfer_wall_s = 0.0
+        self._send_telemetry(model.frame())
+
+    # -- the flight-model API (delegated) ------------------------------------------------------------------
+    def __getattr__(self, name):
+        # only called for what this class does not define: time_left_s, exhausted, waypoints_left, mode,
+        # end_reason, failure, battery, energy_left_wh, autopilot, ...
+        if name == "model":
+            raise AttributeError(name)
+        return getattr(self.model, name)
+
+    def frame(self, *args, **kwargs):
+        return self.model.frame(*args, **kwargs)
+
+    def set_waypoints(self, waypoints) -> None:
+        """Upload the waypoints as a mission (lockstep) and let the vehicle hand it to the navigator."""
+        t0 = time.perf_counter()
+        self._drain()
+        if not self._started:
+            if self.area_half_size_m:
+                self.log.fence = fence_items(self.geo, self.area_half_size_m, self.home)
+                self.log.transfers.append(self.gcs.upload(self.log.fence, FENCE))
+            self.log.rally = rally_items(self.geo, self.home, self.altitude_m)
+            self.log.transfers.append(self.gcs.upload(self.log.rally, RALLY))
+        items = waypoints_to_items(list(waypoints), self.geo, self.altitude_m, self.airspeed_mps,
+                                   takeoff=self.takeoff and not self._started, rtl=True)
+        self.log.transfers.append(self.gcs.upload(items, MISSION))
+        if not self._started:
+            self.gcs.start()
+            self._started = True
+        self.transfer_wall_s += time.perf_counter() - t0
+        self._drain()
+
+    def step(self):
+        self._drain()
+        f = self.model.step()
+        if f is not None:
+            self.on_frame(f)
+        else:
+            self._end_check()
+        return f
+
+    # -- vehicle -> model ----------------------------------------------------------------------------------
+    def _t_now(self) -> float:
+        return self._last_frame.t_s if self._last_frame is not None else 0.0
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                ev = self._events.get_nowait()
+            except queue.Empty:
+                return
+            if ev[0] == "commit":
+                _, mtype, items = ev
+                if mtype == MISSION:
+                    self.log.uploads.append((self._t_now(), items))
+                    self._activate(len(self.log.uploads) - 1, 0)
+            else:
+                self._command(ev[1], ev[2])
+
+    def _activate(self, upload: int, start_seq: int) -> None:
+        items = self.log.uploads[upload][1]
+        nav = items_to_waypoints(items, self.geo, start=start_seq, home=self.home,
+                                 home_alt_amsl_m=self.home_alt_amsl_m, airspeed_mps=self.airspeed_mps)
+        self._nav, self._nav_upload, self._wp_index = nav, upload, 0
+        self.log.activations.append(Activation(self._t_now(), upload, start_seq))
+        if getattr(self.model, "mode", None) == "RTL":
+            return  # the failsafe (or a GCS RTL) owns the aircraft; the mission waits in the vehicle
+        self.model.set_waypoints(nav.waypoints)
+        if nav.seq_of_waypoint:
+            self.vehicle.set_current(nav.seq_of_waypoint[0])
+
+    def _command(self, name: str, arg) -> None:
+        if name == "mode" and arg == "RTL":
+            self._rtl("ground station")
+        elif name == "mode" and arg == "LOITER":
+            self.model.set_waypoints([])  # circle where it is
+        elif name in ("mission_start", "set_current") or (name == "mode" and arg == "AUTO"):
+            if self.log.uploads and name != "mode":
+                self._activate(len(self.log.uploads) - 1, int(arg))
+            elif self.log.uploads and self._nav is not None and getattr(self.model, "mode", None) == "LOITER":
+                self._activate(len(self.log.uploads) - 1, self.vehicle.current)
+
+    def _rtl(self, reason: str) -> None:
+        ap = getattr(self.model, "autopilot", None)
+        if ap is None:
+            return
+        f = self.model.frame()
+        if ap.commander.order_rtl(reason):
+            ap.navigator.return_to_launch(f.east_m, f.north_m)
+
+    # -- model -> vehicle ----------------------------------------------------------------------------------
+    def on_frame(self, f) -> None:
+        self.tlog.t_s = f.t_s
+        self._last_frame = f
+        nav = self._nav
+        for _ in range(int(f.reached)):
+            if nav is None or self._wp_index >= len(nav.seq_of_waypoint):
+                break
+            seq = nav.seq_of_waypoint[self._wp_index]
+            self.vehicle.item_reached(seq)
+            self.log.reached.append((f.t_s, self._nav_upload, seq))
+            self._wp_index += 1
+            if self._wp_index < len(nav.seq_of_waypoint):
+                self.vehicle.set_current(nav.seq_of_waypoint[self._wp_index])
+            else:
+                items = self.log.uploads[self._nav_upload][1]
+                self.vehicle.set_current(min(seq + 1, len(items) - 1) if nav.ends_with_rtl else len(items))
+        mode = getattr(self.model, "mode", "AUTO")
+        self.vehicle.set_mode({"TAKEOFF": "TAKEOFF", "RTL": "RTL", "LOITER": "LOITER"}.get(mode, "AUTO"))
+        if f.t_s >= self._next_fast_s:
+            self._next_fast_s = f.t_s + TELEMETRY_FAST_PERIOD_S
+            self._send_telemetry(f)
+
+    def _send_telemetry(self, f) -> None:
+        lat, lon = self.geo.to_latlon(f.east_m, f.north_m)
+        ve = f.groundspeed_mps * math.sin(f.heading_rad)
+        vn = f.groundspeed_mps * math.cos(f.heading_rad)
+        bat = getattr(self.model, "battery", None)
+        cap = getattr(bat, "energy_wh", None)
+        pct = -1
+        used = 0.0
+        if f.energy_left_wh is not None and cap:
+            pct = max(0, min(100, int(round(100.0 * f.energy_left_wh / cap))))
+            used = cap - f.energy_left_wh
+        slow = f.t_s >= self._next_slow_s
+        if slow:
+            self._next_slow_s = f.t_s + TELEMETRY_SLOW_PERIOD_S
+        tel = Telemetry(f.t_s, float(lat), float(lon), self.home_alt_amsl_m + f.alt_m, f.alt_m, vn, ve, 0.0,
+                        f.roll_rad, f.pitch_rad, f.heading_rad, f.airspeed_mps, f.groundspeed_mps, 0, pct,
+                        float(getattr(bat, "voltage_v", 0.0) or 0.0), used)
+        self.vehicle.send_telemetry(tel, slow=slow)
+
+    def _end_check(self) -> None:
+        if getattr(self.model, "exhausted", False):
+            reason = getattr(self.model, "end_reason", None) or ""
+            self.log.end_rtl = "returned home" in reason
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._end_check()
+        try:
+            self.gcs.close()
+        finally:
+            self.link.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,643 @@
+"""The vehicle side of MAVLink: a fixed-wing autopilot endpoint that ground stations talk to.
+
+`Vehicle` is the protocol engine and does no I/O: feed it received bytes (`receive`) and call `tick()`
+now and then (heartbeat, MISSION_CURRENT, transfer timeouts, all on the wall clock); it hands every
+outgoing frame to `send(buf, addr)`. It owns the committed mission, fence and rally lists, the upload and
+download transfer state per (partner system, partner component, mission type), the current item, the mode,
+arming, parameters and the telemetry it streams. It knows nothing about the simulation loop: what matters
+to the aircraft leaves through two callbacks, `on_commit(mission_type, items)` and `on_command(name, arg)`,
+which are called with the vehicle lock held and must only queue work.
+
+`UdpVehicleLink` runs a `Vehicle` on a thread over UDP sockets (`udpout:HOST:PORT` sends to a listening
+ground station, `udpin:HOST:PORT` binds and answers whoever writes), so the vehicle keeps heartbeating
+and answering while the caller is blocked in a MAVSDK call.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import threading
+import time
+from dataclasses import dataclass, replace
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from cosim.mission import (COMMANDS_BY_TYPE, FENCE, GLOBAL_FRAMES, MISSION, POSITION_COMMANDS, RALLY, Item,
+                           FRAME_MISSION)
+
+M = mavlink
+MISSION_TYPES = (MISSION, FENCE, RALLY)
+MAX_ITEMS = 5000  # per list; a count above this is answered NO_SPACE
+ITEM_TIMEOUT_S = 0.25  # re-request the expected item after this much silence (mavlink.io: 250 ms per item)
+RETRIES = 5  # then cancel with OPERATION_CANCELLED
+HEARTBEAT_PERIOD_S = 1.0
+MISSION_CURRENT_PERIOD_S = 1.0
+
+# Custom modes use ArduPlane's numbering, which MAVProxy and QGC know for fixed wings; ours is a subset.
+CUSTOM_MODES = {"MANUAL": 0, "CIRCLE": 1, "AUTO": 10, "RTL": 11, "LOITER": 12, "GUIDED": 15, "TAKEOFF": 13}
+MODE_OF_CUSTOM = {v: k for k, v in CUSTOM_MODES.items()}
+# PX4 encodes main/sub mode in custom_mode bytes 2 and 3; MAVSDK sends these to any autopilot.
+PX4_MODES = {(4, 4): "AUTO", (4, 5): "RTL", (4, 3): "LOITER", (4, 2): "TAKEOFF", (4, 6): "LAND"}
+
+DEFAULT_PARAMS = {
+    # guidance
+    "NAV_ACC_RAD": 30.0,  # default waypoint acceptance radius, m
+    "NAV_LOITER_RAD": 80.0,  # loiter radius, m
+    "FW_AIRSPD_TRIM": 18.0,  # cruise airspeed, m/s
+    "FW_R_LIM": 40.0,  # bank limit, deg
+    "FW_L1_PERIOD": 20.0,  # L1 period, s
+    # failsafes
+    "RTL_RETURN_ALT": 100.0,  # m above home
+    "BAT_CRIT_THR": 0.10,  # reserve fraction that triggers RTL
+    "COM_DL_LOSS_T": 10.0,  # data-link loss timeout, s
+    "GF_ACTION": 3.0,  # geofence breach action: 3 = return
+}
+
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+
+
+@dataclass
+class Telemetry:
+    """The aircraft's state as the vehicle reports it (lat/lon here because this is an edge)."""
+
+    t_s: float = 0.0
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    alt_amsl_m: float = 0.0
+    rel_alt_m: float = 0.0
+    vel_n_mps: float = 0.0
+    vel_e_mps: float = 0.0
+    vel_d_mps: float = 0.0
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    airspeed_mps: float = 0.0
+    groundspeed_mps: float = 0.0
+    throttle_pct: int = 0
+    battery_pct: int = -1
+    voltage_v: float = 0.0
+    energy_used_wh: float = 0.0
+
+
+@dataclass
+class _Upload:
+    count: int
+    items: list
+    expected: int
+    last_s: float
+    addr: object
+    retries: int = 0
+
+
+def _finite(*vals) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+class Vehicle:
+    def __init__(self, send: Callable[[bytes, object], None] | None = None, *, sysid: int = 1, compid: int = 1,
+                 clock: Callable[[], float] = time.monotonic, on_commit=None, on_command=None, on_param=None,
+                 record: Callable[[int, bytes], None] | None = None, drop: Callable[[str, object], bool] | None = None,
+                 params: dict | None = None, item_timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES):
+        self.send = send or (lambda buf, addr: None)
+        self.sysid, self.compid = sysid, compid
+        self.clock = clock
+        self.on_commit = on_commit or (lambda mtype, items: None)
+        self.on_command = on_command or (lambda name, arg: None)
+        self.on_param = on_param or (lambda name, value: None)
+        self.record = record  # record(direction 0 in / 1 out, frame bytes)
+        self.drop = drop  # drop(direction "in"/"out", msg) -> True to lose the message (tests, link models)
+        self.item_timeout_s, self.retries = item_timeout_s, retries
+        self.lock = threading.RLock()
+        self.mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._parsers: dict = {}
+        self.lists: dict[int, list[Item]] = {t: [] for t in MISSION_TYPES}
+        self.current = 0
+        self.mode = "AUTO"
+        self.armed = True  # the simulation launches armed; a GCS may disarm on paper only
+        self.params = dict(DEFAULT_PARAMS if params is None else params)
+        self.telemetry = Telemetry()
+        self.home = (0.0, 0.0, 0.0)  # lat, lon, alt AMSL
+        self._uploads: dict[tuple, _Upload] = {}
+        self._done: dict[tuple, tuple[int, object]] = {}  # last committed upload per key: (count, addr)
+        self._downloads: dict[tuple, list[Item]] = {}
+        self._next_hb_s = 0.0
+        self._next_mc_s = 0.0
+        self.stats = {"rx": 0, "tx": 0, "bad": 0, "commits": 0, "reacks": 0, "rerequests": 0, "cancels": 0}
+
+    # -- I/O ---------------------------------------------------------------------------------------------
+    def _send(self, msg, addr=None) -> None:
+        if self.drop is not None and self.drop("out", msg):
+            return
+        buf = msg.pack(self.mav)
+        self.stats["tx"] += 1
+        if self.record is not None:
+            self.record(1, bytes(buf))
+        self.send(bytes(buf), addr)
+
+    def receive(self, data: bytes, addr=None) -> None:
+        """Parse and handle received bytes; nothing in them can raise out of here or corrupt the lists."""
+        with self.lock:
+            parser = self._parsers.get(addr)
+            if parser is None:
+                if len(self._parsers) > 64:  # forget parsers of old peers rather than grow without end
+                    self._parsers.clear()
+                parser = M.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
+                parser.robust_parsing = True
+                self._parsers[addr] = parser
+            try:
+                msgs = parser.parse_buffer(bytes(data)) or []
+            except Exception:  # noqa: BLE001 - a parser failure is a bad packet, never a crash
+                self._parsers.pop(addr, None)
+                self.stats["bad"] += 1
+                return
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    self.stats["bad"] += 1
+                    continue
+                if self.drop is not None and self.drop("in", msg):
+                    continue
+                self.stats["rx"] += 1
+                if self.record is not None:
+                    self.record(0, bytes(msg.get_msgbuf()))
+                try:
+                    self._handle(msg, addr)
+                except Exception:  # noqa: BLE001 - a message we cannot act on is ignored, the rest goes on
+                    self.stats["bad"] += 1
+
+    def tick(self) -> None:
+        """Wall-clock duties: heartbeat, MISSION_CURRENT, upload timeouts."""
+        with self.lock:
+            now = self.clock()
+            if now >= self._next_hb_s:
+                self._next_hb_s = now + HEARTBEAT_PERIOD_S
+                self._send(self.heartbeat_msg())
+            if now >= self._next_mc_s:
+                self._next_mc_s = now + MISSION_CURRENT_PERIOD_S
+                self._send(self.mission_current_msg())
+            for key, up in list(self._uploads.items()):
+                if now - up.last_s < self.item_timeout_s:
+                    continue
+                if up.retries >= self.retries:
+                    del self._uploads[key]
+                    self.stats["cancels"] += 1
+                    self._send(M.MAVLink_mission_ack_message(key[0], key[1], M.MAV_MISSION_OPERATION_CANCELLED,
+                                                             key[2]), up.addr)
+                    continue
+                up.retries += 1
+                up.last_s = now
+                self.stats["rerequests"] += 1
+                self._request(key, up)
+
+    # -- outgoing messages ---------------------------------------------------------------------------------
+    def heartbeat_msg(self):
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.mode in ("AUTO", "RTL", "LOITER", "TAKEOFF", "GUIDED"):
+            base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        status = M.MAV_STATE_ACTIVE if self.armed else M.MAV_STATE_STANDBY
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, base,
+                                           CUSTOM_MODES.get(self.mode, 10), status, 3)
+
+    def mission_current_msg(self):
+        n = len(self.lists[MISSION])
+        state = M.MISSION_STATE_NO_MISSION if n == 0 else (
+            M.MISSION_STATE_ACTIVE if self.mode == "AUTO" and self.current < n else
+            M.MISSION_STATE_COMPLETE if self.current >= n else M.MISSION_STATE_PAUSED)
+        return M.MAVLink_mission_current_message(min(self.current, 65535), n, state, 1 if self.mode == "AUTO" else 0)
+
+    def _home_msg(self):
+        lat, lon, alt = self.home
+        return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+                                               0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                               int(self.telemetry.t_s * 1e6))
+
+    def _version_msg(self):
+        return M.MAVLink_autopilot_version_message(CAPABILITIES, (1 << 24) | (0 << 16), 0, 0, 0, [0] * 8, [0] * 8,
+                                                   [0] * 8, 0, 0, 0x0C05_1A00, [0] * 18)
+
+    def _param_msg(self, name: str):
+        names = list(self.params)
+        return M.MAVLink_param_value_message(name.encode(), float(self.params[name]), M.MAV_PARAM_TYPE_REAL32,
+                                             len(names), names.index(name))
+
+    def send_telemetry(self, tel: Telemetry, slow: bool = True) -> None:
+        """Stream the aircraft's state: position, attitude and HUD always; status, battery, home and
+        MISSION_CURRENT when `slow` (the caller decides the rates, on simulated time)."""
+        with self.lock:
+            self.telemetry = tel
+            t_ms = int(tel.t_s * 1000) & 0xFFFFFFFF
+            hdg = int(round(math.degrees(tel.yaw_rad) % 360 * 100)) % 36000
+            self._send(M.MAVLink_global_position_int_message(
+                t_ms, int(round(tel.lat_deg * 1e7)), int(round(tel.lon_deg * 1e7)), int(round(tel.alt_amsl_m * 1000)),
+                int(round(tel.rel_alt_m * 1000)), _i16(tel.vel_n_mps * 100), _i16(tel.vel_e_mps * 100),
+                _i16(tel.vel_d_mps * 100), hdg))
+            self._send(M.MAVLink_attitude_message(t_ms, tel.roll_rad, tel.pitch_rad, _wrap_pi(tel.yaw_rad), 0.0, 0.0,
+                                                  0.0))
+            self._send(M.MAVLink_vfr_hud_message(tel.airspeed_mps, tel.groundspeed_mps, hdg // 100,
+                                                 max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps))
+            if slow:
+                sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                           | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
+                self._send(M.MAVLink_sys_status_message(sensors, sensors, sensors, 0,
+                                                        int(tel.voltage_v * 1000) & 0xFFFF, -1, tel.battery_pct,
+                                                        0, 0, 0, 0, 0, 0))
+                self._send(M.MAVLink_battery_status_message(
+                    0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
+                    [int(tel.voltage_v * 1000) & 0xFFFF] + [65535] * 9, -1, -1,
+                    int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct))
+                self._send(self._home_msg())
+                self._send(self.mission_current_msg())
+
+    def item_reached(self, seq: int) -> None:
+        with self.lock:
+            self._send(M.MAVLink_mission_item_reached_message(seq))
+
+    def set_current(self, seq: int) -> None:
+        """The navigator moved on (or a GCS asked): remember and announce it."""
+        with self.lock:
+            if seq != self.current:
+                self.current = seq
+                self._send(self.mission_current_msg())
+
+    def set_mode(self, mode: str) -> None:
+        with self.lock:
+            if mode != self.mode:
+                self.mode = mode
+                self._send(self.heartbeat_msg())
+
+    # -- incoming messages ---------------------------------------------------------------------------------
+    def _for_me(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.sysid) and tc in (0, self.compid, M.MAV_COMP_ID_ALL)
+
+    def _handle(self, msg, addr) -> None:
+        t = msg.get_type()
+        h = _HANDLERS.get(t)
+        if h is None or not self._for_me(msg):
+            return
+        h(self, msg, addr)
+
+    def _key(self, msg, mtype) -> tuple:
+        return (msg.get_srcSystem(), msg.get_srcComponent(), int(mtype))
+
+    def _request(self, key, up: _Upload) -> None:
+        self._send(M.MAVLink_mission_request_int_message(key[0], key[1], up.expected, key[2]), up.addr)
+
+    def _ack(self, key, result, addr) -> None:
+        self._send(M.MAVLink_mission_ack_message(key[0], key[1], result, key[2]), addr)
+
+    def _commit(self, mtype: int, items: list[Item]) -> None:
+        self.lists[mtype] = items
+        self.stats["commits"] += 1
+        if mtype == MISSION:
+            self.current = 0
+        self.on_commit(mtype, list(items))
+        if mtype == MISSION:
+            self._send(self.mission_current_msg())
+
+    def _h_count(self, msg, addr) -> None:
+        mtype = msg.mission_type
+        if mtype not in MISSION_TYPES:
+            self._ack(self._key(msg, mtype), M.MAV_MISSION_UNSUPPORTED, addr)
+            return
+        key = self._key(msg, mtype)
+        self._done.pop(key, None)
+        if msg.count == 0:  # count 0 is a clear
+            self._uploads.pop(key, None)
+            self._commit(mtype, [])
+            self._ack(key, M.MAV_MISSION_ACCEPTED, addr)
+            return
+        if msg.count > MAX_ITEMS:
+            self._uploads.pop(key, None)
+            self._ack(key, M.MAV_MISSION_NO_SPACE, addr)
+            return
+        # a repeated count restarts the transfer from item 0
+        up = _Upload(msg.count, [], 0, self.clock(), addr)
+        self._uploads[key] = up
+        self._request(key, up)
+
+    def _h_item(self, msg, addr) -> None:
+        mtype = msg.mission_type
+        key = self._key(msg, mtype)
+        up = self._uploads.get(key)
+        if up is None:
+            done = self._done.get(key)
+            if done is not None and msg.seq == done[0] - 1:
+                # our ACK was lost and the GCS sent the last item again: answer it again
+                self.stats["reacks"] += 1
+                self._ack(key, M.MAV_MISSION_ACCEPTED, addr)
+            return
+        up.addr = addr
+        if msg.seq != up.expected:
+            if msg.seq > up.expected:  # a gap: ask again for what we need (an older duplicate is ignored)
+                self.stats["rerequests"] += 1
+                self._request(key, up)
+            up.last_s = self.clock()
+            return
+        item, err = _item_of(msg, mtype)
+        if err is not None:
+            del self._uploads[key]
+            self._ack(key, err, addr)
+            return
+        up.items.append(item)
+        up.expected += 1
+        up.retries = 0
+        up.last_s = self.clock()
+        if up.expected < up.count:
+            self._request(key, up)
+            return
+        del self._uploads[key]
+        self._done[key] = (up.count, addr)
+        self._commit(mtype, up.items)
+        self._ack(key, M.MAV_MISSION_ACCEPTED, addr)
+
+    def _h_request_list(self, msg, addr) -> None:
+        mtype = msg.mission_type
+        key = self._key(msg, mtype)
+        if mtype not in MISSION_TYPES:
+            self._ack(key, M.MAV_MISSION_UNSUPPORTED, addr)
+            return
+        snap = list(self.lists[mtype])
+        self._downloads[key] = snap  # items are served from this snapshot even if a commit happens meanwhile
+        self._send(M.MAVLink_mission_count_message(key[0], key[1], len(snap), mtype), addr)
+
+    def _h_request(self, msg, addr) -> None:
+        mtype = msg.mission_type
+        key = self._key(msg, mtype)
+        if mtype not in MISSION_TYPES:
+            return
+        snap = self._downloads.get(key, self.lists[mtype])
+        if not 0 <= msg.seq < len(snap):
+            self._ack(key, M.MAV_MISSION_INVALID_SEQUENCE, addr)
+            return
+        it = snap[msg.seq]
+        # the deprecated MISSION_REQUEST is answered with MISSION_ITEM_INT too (the checklist)
+        self._send(M.MAVLink_mission_item_int_message(key[0], key[1], it.seq, it.frame, it.command,
+                                                      1 if (mtype == MISSION and it.seq == self.current) else 0,
+                                                      it.autocontinue, it.param1, it.param2, it.param3,
+                                                      it.param4, it.x, it.y, it.z, mtype), addr)
+
+    def _h_ack(self, msg, addr) -> None:
+        self._downloads.pop(self._key(msg, msg.mission_type), None)
+
+    def _h_clear_all(self, msg, addr) -> None:
+        mtype = msg.mission_type
+        types = MISSION_TYPES if mtype == M.MAV_MISSION_TYPE_ALL else (mtype,)
+        if not all(t in MISSION_TYPES for t in types):
+            self._ack(self._key(msg, mtype), M.MAV_MISSION_UNSUPPORTED, addr)
+            return
+        for t in types:
+            self._uploads.pop(self._key(msg, t), None)
+            self._commit(t, [])
+        self._ack(self._key(msg, mtype), M.MAV_MISSION_ACCEPTED, addr)
+
+    def _set_current_from_gcs(self, seq: int) -> bool:
+        if not 0 <= seq < len(self.lists[MISSION]):
+            return False
+        self.current = seq
+        self.on_command("set_current", seq)
+        self._send(self.mission_current_msg())
+        return True
+
+    def _h_set_current(self, msg, addr) -> None:
+        if not self._set_current_from_gcs(msg.seq):
+            self._send(self.mission_current_msg())  # MISSION_CURRENT with the unchanged seq says "refused"
+
+    def _mode_of(self, base_mode: int, custom: int) -> str | None:
+        if custom in MODE_OF_CUSTOM:
+            return MODE_OF_CUSTOM[custom]
+        return PX4_MODES.get(((custom >> 16) & 0xFF, (custom >> 24) & 0xFF)) or (
+            "AUTO" if ((custom >> 16) & 0xFF) == 4 else None)
+
+    def _change_mode(self, mode: str | None) -> bool:
+        if mode not in ("AUTO", "RTL", "LOITER"):
+            return False
+        self.mode = mode
+        self.on_command("mode", mode)
+        self._send(self.heartbeat_msg())
+        return True
+
+    def _h_set_mode(self, msg, addr) -> None:
+        self._change_mode(self._mode_of(msg.base_mode, msg.custom_mode))
+
+    def _h_command(self, msg, addr) -> None:
+        c = msg.command
+        p = (msg.param1, msg.param2, msg.param3, msg.param4)
+        result = M.MAV_RESULT_UNSUPPORTED
+        after = None
+        if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if _finite(p[0]):
+                self.armed = p[0] >= 0.5
+                self.on_command("arm", self.armed)
+                result = M.MAV_RESULT_ACCEPTED
+            else:
+                result = M.MAV_RESULT_DENIED
+        elif c == M.MAV_CMD_MISSION_START:
+            first = int(p[0]) if _finite(p[0]) and p[0] >= 0 else 0
+            if self.lists[MISSION] and first < len(self.lists[MISSION]):
+                self.current = first
+                self.mode = "AUTO"
+                self.on_command("mission_start", first)
+                result = M.MAV_RESULT_ACCEPTED
+                after = self.mission_current_msg()
+            else:
+                result = M.MAV_RESULT_DENIED
+        elif c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            self._change_mode("RTL")
+            result = M.MAV_RESULT_ACCEPTED
+        elif c == M.MAV_CMD_DO_SET_MODE:
+            mode = None
+            if _finite(p[1], p[2]):
+                # PX4 style (p2 main mode, p3 sub mode) first, then ArduPilot style (p2 the custom mode)
+                mode = PX4_MODES.get((int(p[1]), int(p[2]))) if int(p[2]) else None
+                mode = mode or MODE_OF_CUSTOM.get(int(p[1]))
+            result = M.MAV_RESULT_ACCEPTED if self._change_mode(mode) else M.MAV_RESULT_DENIED
+        elif c == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok = _finite(p[0]) and self._set_current_from_gcs(int(p[0]))
+            result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
+        elif c in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_GET_HOME_POSITION):
+            mid = (int(p[0]) if _finite(p[0]) else -1) if c == M.MAV_CMD_REQUEST_MESSAGE else (
+                M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                else M.MAVLINK_MSG_ID_HOME_POSITION)
+            maker = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._version_msg,
+                     M.MAVLINK_MSG_ID_HOME_POSITION: self._home_msg,
+                     M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat_msg,
+                     M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current_msg}.get(mid)
+            if maker is not None:
+                result = M.MAV_RESULT_ACCEPTED
+                after = maker()
+        self._send(M.MAVLink_command_ack_message(c, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()), addr)
+        if after is not None:
+            self._send(after, addr)
+
+    def _h_param_list(self, msg, addr) -> None:
+        for name in self.params:
+            self._send(self._param_msg(name), addr)
+
+    def _h_param_read(self, msg, addr) -> None:
+        name = _param_name(msg.param_id)
+        names = list(self.params)
+        if msg.param_index >= 0:
+            if msg.param_index < len(names):
+                self._send(self._param_msg(names[msg.param_index]), addr)
+        elif name in self.params:
+            self._send(self._param_msg(name), addr)
+
+    def _h_param_set(self, msg, addr) -> None:
+        name = _param_name(msg.param_id)
+        if name not in self.params:
+            return  # the protocol: no answer for an unknown parameter
+        if _finite(msg.param_value):
+            self.params[name] = float(msg.param_value)
+            self.on_param(name, float(msg.param_value))
+        self._send(self._param_msg(name), addr)  # the value now in force (unchanged when refused)
+
+
+def _param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).rstrip("\x00")
+
+
+def _item_of(msg, mtype: int) -> tuple[Item | None, int | None]:
+    """A received item as an Item, or the MAV_MISSION_RESULT that refuses it."""
+    if msg.get_type() == "MISSION_ITEM":  # deprecated float form: lat/lon in degrees
+        if not _finite(msg.x, msg.y):
+            return None, M.MAV_MISSION_INVALID_PARAM5_X
+        x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
+    else:
+        x, y = int(msg.x), int(msg.y)
+    if msg.command not in COMMANDS_BY_TYPE[mtype]:
+        return None, M.MAV_MISSION_UNSUPPORTED
+    positional = msg.command in POSITION_COMMANDS
+    if positional:
+        if msg.frame not in GLOBAL_FRAMES:
+            return None, M.MAV_MISSION_UNSUPPORTED_FRAME
+        if not (-900_000_000 <= x <= 900_000_000):
+            return None, M.MAV_MISSION_INVALID_PARAM5_X
+        if not (-1_800_000_000 <= y <= 1_800_000_000):
+            return None, M.MAV_MISSION_INVALID_PARAM6_Y
+        if not _finite(msg.z):
+            return None, M.MAV_MISSION_INVALID_PARAM7
+    elif msg.frame not in GLOBAL_FRAMES + (FRAME_MISSION,):
+        return None, M.MAV_MISSION_UNSUPPORTED_FRAME
+    for k, v in enumerate((msg.param1, msg.param2, msg.param3)):
+        if math.isinf(v):
+            return None, M.MAV_MISSION_INVALID_PARAM1 + k
+    item = Item(msg.seq, msg.frame, msg.command, msg.current, 1 if msg.autocontinue else 0, msg.param1, msg.param2,
+                msg.param3, msg.param4, x, y, msg.z, mtype)
+    return item, None
+
+
+def _i16(v: float) -> int:
+    return max(-32768, min(32767, int(round(v)))) if math.isfinite(v) else 0
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+_HANDLERS = {
+    "MISSION_COUNT": Vehicle._h_count,
+    "MISSION_ITEM_INT": Vehicle._h_item,
+    "MISSION_ITEM": Vehicle._h_item,
+    "MISSION_REQUEST_LIST": Vehicle._h_request_list,
+    "MISSION_REQUEST_INT": Vehicle._h_request,
+    "MISSION_REQUEST": Vehicle._h_request,
+    "MISSION_ACK": Vehicle._h_ack,
+    "MISSION_CLEAR_ALL": Vehicle._h_clear_all,
+    "MISSION_SET_CURRENT": Vehicle._h_set_current,
+    "SET_MODE": Vehicle._h_set_mode,
+    "COMMAND_LONG": Vehicle._h_command,
+    "COMMAND_INT": Vehicle._h_command,
+    "PARAM_REQUEST_LIST": Vehicle._h_param_list,
+    "PARAM_REQUEST_READ": Vehicle._h_param_read,
+    "PARAM_SET": Vehicle._h_param_set,
+}
+
+
+# -- UDP transport ----------------------------------------------------------------------------------------
+def parse_endpoint(url: str) -> tuple[str, str, int]:
+    """'udpout:HOST:PORT' / 'udpin:HOST:PORT' (MAVProxy style; 'udp://' forms accepted) -> (kind, host, port)."""
+    u = url.replace("://", ":")
+    parts = u.split(":")
+    if len(parts) != 3 or parts[0] not in ("udpin", "udpout", "udp"):
+        raise ValueError(f"MAVLink endpoint '{url}': expected udpout:HOST:PORT or udpin:HOST:PORT")
+    kind = "udpin" if parts[0] in ("udpin", "udp") else "udpout"
+    return kind, parts[1] or "127.0.0.1", int(parts[2])
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+class UdpVehicleLink:
+    """Runs a Vehicle on its own thread over UDP endpoints: receive, tick (heartbeat, timeouts), send."""
+
+    def __init__(self, vehicle: Vehicle, endpoints: list[str], poll_s: float = 0.01):
+        self.vehicle = vehicle
+        self.poll_s = poll_s
+        self._socks: list[socket.socket] = []
+        self._peers: list[set] = []
+        for url in endpoints:
+            kind, host, port = parse_endpoint(url)
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.setblocking(False)
+            if kind == "udpin":
+                s.bind((host, port))
+                self._peers.append(set())
+            else:
+                s.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
+                self._peers.append({(host, port)})
+            self._socks.append(s)
+        vehicle.send = self._send
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="mavlink-vehicle", daemon=True)
+
+    def start(self) -> "UdpVehicleLink":
+        self._thread.start()
+        return self
+
+    def _send(self, buf: bytes, addr) -> None:
+        targets = [addr] if addr is not None else [(i, p) for i, peers in enumerate(self._peers) for p in peers]
+        for i, peer in targets:
+            try:
+                self._socks[i].sendto(buf, peer)
+            except OSError:
+                pass  # nobody listening (yet): UDP loses it, as a radio would
+
+    def _run(self) -> None:
+        v = self.vehicle
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select(self._socks, [], [], self.poll_s)
+            except (OSError, ValueError):
+                break
+            for s in ready:
+                i = self._socks.index(s)
+                while True:
+                    try:
+                        data, peer = s.recvfrom(65536)
+                    except (BlockingIOError, InterruptedError):
+                        break
+                    except OSError:
+                        break  # e.g. ICMP port unreachable reported on the next read
+                    self._peers[i].add(peer)
+                    v.receive(data, (i, peer))
+            v.tick()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        for s in self._socks:
+            s.close()

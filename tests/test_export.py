@@ -1,0 +1,177 @@
+"""Exports: .plan (QGC loader rules, MAVSDK import, our importer), WPL 110, GeoJSON; malformed .plan errors."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from cosim.export import write_exports
+from cosim.export.plan import plan_dict, read_plan, write_plan
+from cosim.export.wpl import read_wpl, write_wpl
+from cosim.geo import LocalFrame
+from cosim.mission import FENCE, Item, fence_items, rally_items, waypoints_to_items
+from cosim.scenario import ScenarioError
+from planners.base import Waypoint
+
+FRAME = LocalFrame(53.72, 7.19)
+HOME = (53.72, 7.19, 0.0)
+
+
+def items():
+    wps = [Waypoint(300.0 * i, 100.0 * (i % 2), None, 30.0 if i % 2 else None, 45.0 if i == 3 else 0.0)
+           for i in range(6)]
+    out = waypoints_to_items(wps, FRAME, 100.0, 18.0, takeoff=True)
+    jump = Item(len(out) - 1, 2, 177, param1=3.0, param2=1.0)  # DO_JUMP to seq 3 once, before RTL
+    return out[:-1] + [jump, Item(len(out), 2, 20)]
+
+
+def wire(it: Item) -> tuple:
+    """Compare frames as the INT/non-INT pair they are (QGC files carry 3, MAVLink carries 6)."""
+    f = {5: 0, 6: 3, 11: 10}.get(it.frame, it.frame)
+    k = it.key()
+    return (k[0], f) + k[2:3] + k[4:]
+
+
+def test_plan_follows_the_qgc_loader_rules(tmp_path):
+    d = plan_dict(items(), HOME, 18.0, fence_items(FRAME, 1000.0), rally_items(FRAME, (0.0, 0.0), 100.0))
+    assert d["fileType"] == "Plan" and d["version"] == 1 and isinstance(d["groundStation"], str)
+    m = d["mission"]
+    assert m["version"] == 2 and m["vehicleType"] == 1 and m["firmwareType"] == 0
+    assert {"cruiseSpeed", "hoverSpeed", "globalPlanAltitudeMode", "plannedHomePosition"} <= set(m)
+    for it in m["items"]:
+        assert it["type"] == "SimpleItem" and len(it["params"]) == 7 and isinstance(it["autoContinue"], bool)
+        assert isinstance(it["doJumpId"], int)
+        alt = [k in it for k in ("Altitude", "AltitudeMode", "AMSLAltAboveTerrain")]
+        assert all(alt) or not any(alt)
+    jump = [it for it in m["items"] if it["command"] == 177][0]
+    assert jump["params"][0] == 4  # doJumpId of seq 3
+    assert d["geoFence"]["polygons"][0]["inclusion"] is True and len(d["geoFence"]["polygons"][0]["polygon"]) == 4
+    assert len(d["rallyPoints"]["points"]) == 1
+    text = json.dumps(d, allow_nan=False)  # NaN never reaches the file
+    assert "NaN" not in text
+
+
+def test_plan_round_trips_through_mavsdk_import_and_our_importer(tmp_path):
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw import MissionRaw
+
+    its = items()
+    fence = fence_items(FRAME, 1000.0)
+    path = write_plan(tmp_path / "m.plan", its, HOME, 18.0, fence, rally_items(FRAME, (0.0, 0.0), 100.0))
+    ours = read_plan(path)
+    assert [wire(a) for a in ours.items] == [wire(b) for b in its]
+    assert [(f.command, f.x, f.y) for f in ours.fence] == [(f.command, f.x, f.y) for f in fence]
+    # MAVSDK needs a system for its plugin; a raw:// connection with a hand-fed heartbeat provides one offline
+    from pymavlink.dialects.v20 import common as M
+
+    mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        mav.add_any_connection("raw://")
+        ap = M.MAVLink(None, srcSystem=1, srcComponent=1)
+        hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3).pack(ap)
+        system = None
+        for _ in range(30):
+            mav.pass_received_raw_bytes(hb)
+            system = mav.first_autopilot(0.1)
+            if system is not None:
+                break
+        assert system is not None
+        imported = MissionRaw(system).import_qgroundcontrol_mission(str(path))
+        got = [(m.seq, {5: 0, 6: 3}.get(m.frame, m.frame), m.command, m.x, m.y, round(m.z, 3))
+               for m in imported.mission_items]
+        # MAVSDK maps DO_JUMP's doJumpId to seq like ours; compare the positional fields item by item
+        want = [(it.seq, {6: 3}.get(it.frame, it.frame), it.command, it.x, it.y, round(it.z, 3)) for it in its]
+        assert [g[:3] for g in got] == [w[:3] for w in want]
+        for g, w in zip(got, want):
+            if w[2] in (16, 19, 22):
+                assert g[3:] == w[3:]
+        assert len(imported.geofence_items) == 4 and len(imported.rally_items) == 1
+    finally:
+        mav.destroy()
+
+
+def test_wpl_110_round_trip(tmp_path):
+    its = items()
+    p = write_wpl(its, tmp_path / "m.waypoints", HOME)
+    lines = p.read_text().splitlines()
+    assert lines[0] == "QGC WPL 110" and all(len(ln.split("\t")) == 12 for ln in lines[1:])
+    back, home = read_wpl(p)
+    assert home == pytest.approx(HOME)
+    assert [(b.command, b.frame, b.x, b.y) for b in back] == [(a.command, a.frame, a.x, a.y) for a in its]
+
+
+def _base_plan(tmp_path):
+    p = write_plan(tmp_path / "ok.plan", items(), HOME, 18.0)
+    return json.loads(p.read_text())
+
+
+@pytest.mark.parametrize("mutate, key_part", [
+    (lambda d: "{not json", "file"),
+    (lambda d: d.pop("geoFence") and d, "geoFence"),
+    (lambda d: d["mission"].pop("plannedHomePosition") and d, "plannedHomePosition"),
+    (lambda d: d.__setitem__("version", "1") or d, "version"),
+    (lambda d: d["mission"]["items"][1].__setitem__("autoContinue", 1) or d, "autoContinue"),
+    (lambda d: d["mission"]["items"][2].__setitem__("params", [0, 0, 0, 0, 53.7, 7.1]) or d, "params"),
+    (lambda d: d["mission"]["items"][2].__setitem__("command", 183) or d, "items[2]"),
+    (lambda d: d["mission"]["items"][2].pop("AltitudeMode") and d, "items[2]"),
+    (lambda d: d["mission"]["items"][2]["params"].__setitem__(4, "north") or d, "params[4]"),
+])
+def test_malformed_plans_give_one_clear_error(tmp_path, mutate, key_part):
+    d = mutate(_base_plan(tmp_path))
+    path = tmp_path / "bad.plan"
+    path.write_text(d if isinstance(d, str) else json.dumps(d))
+    with pytest.raises(ScenarioError) as e:
+        read_plan(path)
+    assert e.value.file == str(path) and key_part in (e.value.key or "")
+    if key_part == "items[2]" and "command" in str(e.value):
+        assert "183" in str(e.value) and "item 2" in str(e.value)
+
+
+def test_unknown_command_error_names_index_and_command(tmp_path):
+    d = _base_plan(tmp_path)
+    d["mission"]["items"][3]["command"] = 201  # DO_SET_ROI
+    path = tmp_path / "bad.plan"
+    path.write_text(json.dumps(d))
+    with pytest.raises(ScenarioError, match="item 3: command 201"):
+        read_plan(path)
+
+
+def test_survey_complex_item_is_flattened(tmp_path):
+    d = _base_plan(tmp_path)
+    inner = d["mission"]["items"][2:4]
+    d["mission"]["items"][2:4] = [{"type": "ComplexItem", "complexItemType": "survey", "version": 5,
+                                   "TransectStyleComplexItem": {"Items": inner}}]
+    path = tmp_path / "survey.plan"
+    path.write_text(json.dumps(d))
+    got = read_plan(path)
+    assert [it.command for it in got.items] == [it.command for it in items()]
+
+
+def test_write_exports_writes_every_file(tmp_path):
+    from cosim.mavlink.layer import MissionLog
+    from cosim.mavlink.tlog import TlogRecorder
+
+    t = np.arange(5.0)
+    result = SimpleNamespace(
+        instance=SimpleNamespace(frame=FRAME), planner="p", flight="jsbsim", end_reason="x",
+        track={"t_s": t, "east_m": t * 10, "north_m": t, "alt_m": t * 0 + 100.0},
+        footprints=[(1.0, np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float))])
+    log = MissionLog(FRAME, (0.0, 0.0), 0.0, 18.0, tlog=TlogRecorder(0.0))
+    its = items()
+    from cosim.mavlink.layer import Activation
+
+    log.uploads.append((0.0, its))
+    log.activations.append(Activation(0.0, 0, 0))
+    log.reached += [(1.0, 0, 2), (2.0, 0, 3)]
+    write_exports(result, tmp_path, log)
+    names = {p.name for p in tmp_path.iterdir()}
+    assert names == {"mission.plan", "flown.plan", "mission.waypoints", "flight.tlog", "track.geojson",
+                     "footprints.geojson"}
+    flown = read_plan(tmp_path / "flown.plan").items
+    assert [it.command for it in flown] == [22, 178, 16, 16, 16]  # reached 2, 3; flying to 4
+    fc = json.loads((tmp_path / "footprints.geojson").read_text())
+    ring = fc["features"][0]["geometry"]["coordinates"][0]
+    assert ring[0] == ring[-1] and len(ring) == 5

@@ -1,0 +1,444 @@
+"""The MAVLink layer: our vehicle endpoint against the mission protocol checklist, MAVSDK and MAVProxy."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from cosim.geo import LocalFrame
+from cosim.mavlink.vehicle import UdpVehicleLink, Vehicle, free_udp_port
+from cosim.mission import (DO_CHANGE_SPEED, FENCE, MISSION, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, RALLY, Item,
+                           fence_items, items_to_waypoints, rally_items, waypoints_to_items)
+from planners.base import Waypoint
+
+FRAME = LocalFrame(53.72, 7.19)
+T0 = datetime(2024, 6, 1, 12, tzinfo=timezone.utc)
+
+
+def sample_items(n: int = 8) -> list[Item]:
+    wps = [Waypoint(200.0 * i, 150.0 * (i % 3), None if i % 2 else 120.0, None if i % 3 else 35.0,
+                    30.0 if i == 2 else 0.0) for i in range(n)]
+    return waypoints_to_items(wps, FRAME, 100.0, 18.0)
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+class Bench:
+    """A vehicle driven by hand: a pymavlink 'GCS' packs messages, replies are parsed back."""
+
+    def __init__(self):
+        self.clock = Clock()
+        self.out: list = []
+        self.commits: list = []
+        self.commands: list = []
+        self.vehicle = Vehicle(self._send, clock=self.clock, on_commit=lambda t, it: self.commits.append((t, it)),
+                               on_command=lambda n, a: self.commands.append((n, a)))
+        self.gcs = M.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.parser = M.MAVLink(None)
+        self.parser.robust_parsing = True
+
+    def _send(self, buf, addr):
+        self.out.extend(self.parser.parse_buffer(buf) or [])
+
+    def tx(self, msg):
+        self.vehicle.receive(msg.pack(self.gcs), addr="gcs")
+
+    def take(self, kind=None):
+        got = [m for m in self.out if kind is None or m.get_type() == kind]
+        self.out.clear()
+        return got
+
+    def item_msg(self, it: Item):
+        return M.MAVLink_mission_item_int_message(1, 1, it.seq, it.frame, it.command, it.current, it.autocontinue,
+                                                  it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
+                                                  it.mission_type)
+
+    def upload(self, items, mtype=MISSION):
+        self.tx(M.MAVLink_mission_count_message(1, 1, len(items), mtype))
+        for it in items:
+            self.tx(self.item_msg(it))
+
+
+def keys(items):
+    return [it.key() for it in items]
+
+
+# -- the protocol checklist, deterministic (no sockets, a hand clock) ------------------------------------------
+def test_upload_commits_atomically_on_the_last_item_and_acks():
+    b = Bench()
+    items = sample_items()
+    b.vehicle.lists[MISSION] = old = sample_items(3)
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))
+    assert [m.seq for m in b.take("MISSION_REQUEST_INT")] == [0]
+    for it in items[:-1]:
+        b.tx(b.item_msg(it))
+        assert b.vehicle.lists[MISSION] is old  # the old mission flies until the last item arrives
+    b.take()
+    b.tx(b.item_msg(items[-1]))
+    acks = b.take("MISSION_ACK")
+    assert [a.type for a in acks] == [M.MAV_MISSION_ACCEPTED]
+    assert acks[0].target_system == 255 and acks[0].target_component == 190
+    assert keys(b.vehicle.lists[MISSION]) == keys(items)
+    assert len(b.commits) == 1
+
+
+def test_repeated_count_restarts_the_transfer():
+    b = Bench()
+    items = sample_items()
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))
+    for it in items[:3]:
+        b.tx(b.item_msg(it))
+    b.take()
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))
+    assert [m.seq for m in b.take("MISSION_REQUEST_INT")] == [0]
+    for it in items:
+        b.tx(b.item_msg(it))
+    assert [a.type for a in b.take("MISSION_ACK")] == [M.MAV_MISSION_ACCEPTED]
+    assert keys(b.vehicle.lists[MISSION]) == keys(items)
+
+
+def test_out_of_order_item_is_re_requested_and_a_timeout_re_requests_then_cancels():
+    b = Bench()
+    items = sample_items()
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))
+    b.tx(b.item_msg(items[0]))
+    b.take()
+    b.tx(b.item_msg(items[2]))  # item 1 was lost
+    assert [m.seq for m in b.take("MISSION_REQUEST_INT")] == [1]
+    b.tx(b.item_msg(items[0]))  # an old duplicate: ignored
+    assert b.take("MISSION_REQUEST_INT") == []
+    assert b.vehicle.lists[MISSION] == []
+    for k in range(5):  # silence: re-request the expected item on each timeout
+        b.clock.t += 0.3
+        b.vehicle.tick()
+        assert [m.seq for m in b.take("MISSION_REQUEST_INT")] == [1]
+    b.clock.t += 0.3
+    b.vehicle.tick()
+    assert [a.type for a in b.take("MISSION_ACK")] == [M.MAV_MISSION_OPERATION_CANCELLED]
+    assert b.vehicle.lists[MISSION] == [] and b.commits == []
+
+
+def test_repeated_last_item_is_re_acked_and_count_zero_clears():
+    b = Bench()
+    items = sample_items(4)
+    b.upload(items)
+    b.take()
+    b.tx(b.item_msg(items[-1]))  # the GCS lost our ACK and sends the last item again
+    assert [a.type for a in b.take("MISSION_ACK")] == [M.MAV_MISSION_ACCEPTED]
+    assert len(b.commits) == 1 and b.vehicle.stats["reacks"] == 1
+    b.tx(M.MAVLink_mission_count_message(1, 1, 0, MISSION))
+    assert [a.type for a in b.take("MISSION_ACK")] == [M.MAV_MISSION_ACCEPTED]
+    assert b.vehicle.lists[MISSION] == []
+
+
+def test_transfer_state_is_per_partner_and_type():
+    b = Bench()
+    items, fence = sample_items(4), fence_items(FRAME, 1000.0)
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(fence), FENCE))
+    other = M.MAVLink(None, srcSystem=254, srcComponent=1)
+    b.vehicle.receive(M.MAVLink_mission_count_message(1, 1, 1, RALLY).pack(other), addr="other")
+    for it in fence:
+        b.tx(b.item_msg(it))
+    for it in items:
+        b.tx(b.item_msg(it))
+    r = rally_items(FRAME, (0.0, 0.0), 100.0)[0]
+    b.vehicle.receive(b.item_msg(r).pack(other), addr="other")
+    assert keys(b.vehicle.lists[MISSION]) == keys(items)
+    assert keys(b.vehicle.lists[FENCE]) == keys(fence)
+    assert keys(b.vehicle.lists[RALLY]) == [r.key()]
+
+
+def test_download_clear_all_and_set_current():
+    b = Bench()
+    items = sample_items(5)
+    b.upload(items)
+    b.take()
+    b.tx(M.MAVLink_mission_request_list_message(1, 1, MISSION))
+    assert [c.count for c in b.take("MISSION_COUNT")] == [len(items)]
+    b.tx(M.MAVLink_mission_request_message(1, 1, 3, MISSION))  # deprecated form answered with ITEM_INT
+    got = b.take("MISSION_ITEM_INT")
+    assert len(got) == 1 and got[0].seq == 3 and got[0].x == items[3].x
+    b.tx(M.MAVLink_mission_ack_message(1, 1, 0, MISSION))
+    b.tx(M.MAVLink_mission_set_current_message(1, 1, 2))
+    assert b.vehicle.current == 2 and ("set_current", 2) in b.commands
+    assert b.take("MISSION_CURRENT")[-1].seq == 2
+    b.tx(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 4, 0, 0, 0, 0, 0, 0))
+    assert b.take("COMMAND_ACK")[0].result == M.MAV_RESULT_ACCEPTED and b.vehicle.current == 4
+    b.tx(M.MAVLink_mission_clear_all_message(1, 1, M.MAV_MISSION_TYPE_ALL))
+    assert b.take("MISSION_ACK")[0].type == M.MAV_MISSION_ACCEPTED and b.vehicle.lists[MISSION] == []
+
+
+def test_every_command_long_is_answered():
+    b = Bench()
+    b.upload(sample_items(3))
+    b.take()
+    cases = [(M.MAV_CMD_COMPONENT_ARM_DISARM, [1], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_MISSION_START, [0, 0], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_NAV_RETURN_TO_LAUNCH, [], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_DO_SET_MODE, [1, 10], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_REQUEST_MESSAGE, [M.MAVLINK_MSG_ID_AUTOPILOT_VERSION], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_REQUEST_MESSAGE, [M.MAVLINK_MSG_ID_HOME_POSITION], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_GET_HOME_POSITION, [], M.MAV_RESULT_ACCEPTED),
+             (M.MAV_CMD_DO_SET_MODE, [1, 99], M.MAV_RESULT_DENIED),
+             (M.MAV_CMD_PREFLIGHT_CALIBRATION, [], M.MAV_RESULT_UNSUPPORTED),
+             (31337, [], M.MAV_RESULT_UNSUPPORTED)]
+    for cmd, params, want in cases:
+        p = (list(params) + [0.0] * 7)[:7]
+        b.tx(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+        acks = b.take("COMMAND_ACK")
+        assert [(a.command, a.result) for a in acks] == [(cmd, want)], cmd
+    b.tx(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                        0, 0, 0, 0, 0, 0))
+    ver = b.take("AUTOPILOT_VERSION")[0]
+    assert ver.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert ("mode", "RTL") in b.commands and ("mission_start", 0) in b.commands
+
+
+def test_heartbeat_is_a_fixed_wing_and_parameters_answer():
+    b = Bench()
+    b.vehicle.tick()
+    hb = b.take("HEARTBEAT")[0]
+    assert hb.type == M.MAV_TYPE_FIXED_WING and hb.autopilot == M.MAV_AUTOPILOT_GENERIC
+    b.tx(M.MAVLink_param_request_list_message(1, 1))
+    names = [p.param_id for p in b.take("PARAM_VALUE")]
+    assert "NAV_ACC_RAD" in names and "RTL_RETURN_ALT" in names
+    b.tx(M.MAVLink_param_set_message(1, 1, b"NAV_ACC_RAD", 45.0, M.MAV_PARAM_TYPE_REAL32))
+    assert b.take("PARAM_VALUE")[0].param_value == 45.0
+    b.tx(M.MAVLink_param_request_read_message(1, 1, b"NAV_ACC_RAD", -1))
+    assert b.take("PARAM_VALUE")[0].param_value == 45.0
+
+
+def test_random_and_malformed_streams_never_crash_or_change_the_mission():
+    b = Bench()
+    items = sample_items(6)
+    b.upload(items)
+    want = keys(b.vehicle.lists[MISSION])
+    rng = np.random.default_rng(1234)
+    valid = [b.item_msg(it).pack(b.gcs) for it in items] + [
+        M.MAVLink_mission_count_message(1, 1, 3, MISSION).pack(b.gcs),
+        M.MAVLink_mission_clear_all_message(1, 1, 0).pack(b.gcs),
+        M.MAVLink_command_long_message(1, 1, 300, 0, 0, 0, 0, 0, 0, 0, 0).pack(b.gcs)]
+    for k in range(3000):
+        r = rng.random()
+        if r < 0.4:
+            data = rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8).tobytes()
+        elif r < 0.8:  # a real frame with bytes flipped: the checksum must catch it
+            buf = bytearray(valid[int(rng.integers(len(valid)))])
+            for _ in range(int(rng.integers(1, 4))):
+                buf[int(rng.integers(len(buf)))] ^= int(rng.integers(1, 256))
+            data = bytes(buf)
+        else:  # truncated frames and start markers followed by junk
+            buf = valid[int(rng.integers(len(valid)))]
+            data = buf[:int(rng.integers(1, len(buf)))] + bytes([0xFD, 0xFE])
+        b.vehicle.receive(data, addr=("fuzz", k % 7))
+        if k % 100 == 0:
+            b.clock.t += 0.3
+            b.vehicle.tick()
+    assert keys(b.vehicle.lists[MISSION]) == want
+
+
+def test_items_round_trip_to_waypoints_in_the_local_frame():
+    wps = [Waypoint(500.0, -300.0, 80.0, 25.0), Waypoint(-200.0, 900.0, None, None, 60.0)]
+    items = waypoints_to_items(wps, FRAME, 100.0, 17.0, takeoff=True)
+    assert [it.command for it in items] == [22, DO_CHANGE_SPEED, NAV_WAYPOINT, 19, NAV_RETURN_TO_LAUNCH]
+    nav = items_to_waypoints(items, FRAME)
+    assert nav.speed_mps == 17.0 and nav.ends_with_rtl and nav.seq_of_waypoint == [2, 3]
+    for got, want in zip(nav.waypoints, wps):
+        assert math.hypot(got.east_m - want.east_m, got.north_m - want.north_m) < 0.05
+        assert got.alt_m == (100.0 if want.alt_m is None else want.alt_m)
+        assert got.acceptance_m == want.acceptance_m and got.loiter_s == want.loiter_s
+
+
+# -- through MAVSDK over UDP on loopback --------------------------------------------------------------------------
+def _link(**kw):
+    from cosim.mavlink.gcs import GroundStation
+
+    port = free_udp_port()
+    v = Vehicle(**kw)
+    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}"]).start()
+    gcs = GroundStation(f"udpin://127.0.0.1:{port}")
+    return v, link, gcs
+
+
+def test_mavsdk_upload_then_download_gives_the_same_items():
+    from cosim.mavlink.gcs import same_items
+
+    v, link, gcs = _link()
+    try:
+        items = sample_items(12)
+        fence, rally = fence_items(FRAME, 2000.0), rally_items(FRAME, (0.0, 0.0), 100.0)
+        gcs.upload(items)
+        gcs.upload(fence, FENCE)
+        gcs.upload(rally, RALLY)
+        assert same_items(gcs.download(), items)
+        assert same_items(gcs.download(FENCE), fence)
+        assert same_items(gcs.download(RALLY), rally)
+        gcs.start()
+        assert v.mode == "AUTO"
+        gcs.clear()
+        assert gcs.download() == []
+    finally:
+        gcs.close()
+        link.close()
+
+
+def test_mavsdk_upload_survives_20_percent_loss_both_ways():
+    from cosim.mavlink.gcs import same_items
+
+    rng = np.random.default_rng(20)
+
+    def drop(direction, msg):
+        return msg.get_type().startswith("MISSION") and rng.random() < 0.2
+
+    v, link, gcs = _link(drop=drop)
+    try:
+        items = sample_items(20)
+        gcs.upload(items)
+        assert same_items(v.lists[MISSION], items)
+        drops_before = v.stats["rx"]
+        assert drops_before > 0
+    finally:
+        gcs.close()
+        link.close()
+
+
+def test_mavsdk_lost_final_ack_is_verified_not_blindly_retried():
+    from cosim.mavlink.gcs import same_items
+
+    lost = {"n": 0}
+
+    def drop(direction, msg):
+        # lose every ACK of the first transfer: MAVSDK times out although the vehicle committed
+        if direction == "out" and msg.get_type() == "MISSION_ACK" and v.stats["commits"] <= 1 and lost["n"] < 10:
+            lost["n"] += 1
+            return True
+        return False
+
+    v, link, gcs = _link(drop=drop)
+    try:
+        items = sample_items(6)
+        rep = gcs.upload(items)
+        assert same_items(v.lists[MISSION], items)
+        assert v.stats["commits"] == 1  # verified by download, not uploaded again
+        assert rep.verified_by_download or v.stats["reacks"] >= 1
+    finally:
+        gcs.close()
+        link.close()
+
+
+def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
+    from pymavlink import mavutil
+
+    from cosim.flight.pointmass import PointMassFlight
+    from cosim.mavlink.layer import MavlinkMissionLayer
+
+    model = PointMassFlight(frame=FRAME, start_time=T0, forcing=None, airspeed_mps=18.0, altitude_m=100.0,
+                            endurance_s=3600.0)
+    layer = MavlinkMissionLayer(model, FRAME, (0.0, 0.0), area_half_size_m=3000.0, start_time=T0)
+    try:
+        layer.set_waypoints([Waypoint(-500.0, 0.0), Waypoint(500.0, 0.0), Waypoint(500.0, 400.0)])
+        assert layer.waypoints_left == 3 and layer.mode in ("AUTO", "TAKEOFF")
+        n = 0
+        while layer.step() is not None and n < 2000:
+            n += 1
+        assert [s for _, _, s in layer.log.reached] == [1, 2, 3]
+        layer.set_waypoints([Waypoint(0.0, 800.0)])  # a replan
+        for _ in range(20):
+            layer.step()
+        assert len(layer.log.uploads) == 2
+        assert layer.gcs.download()[1].command == NAV_WAYPOINT
+        flown = layer.log.flown_items()
+        assert [it.command for it in flown] == [DO_CHANGE_SPEED, 16, 16, 16, DO_CHANGE_SPEED, 16]
+    finally:
+        layer.close()
+    path = layer.tlog.write(tmp_path / "flight.tlog")
+    mlog = mavutil.mavlink_connection(str(path))
+    kinds = {}
+    last_t = 0.0
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        kinds[m.get_type()] = kinds.get(m.get_type(), 0) + 1
+        assert m._timestamp >= last_t
+        last_t = m._timestamp
+    assert kinds["MISSION_ITEM_INT"] >= 5 and kinds["GLOBAL_POSITION_INT"] > 100
+    assert kinds["MISSION_ITEM_REACHED"] == 3 and kinds["HEARTBEAT"] >= 1
+    assert last_t < time.time() - 86400  # stamps on a past date
+
+
+# -- MAVProxy (installed separately with --no-deps; skipped when absent) ------------------------------------------
+def _mavproxy() -> list[str] | None:
+    exe = os.environ.get("COSIM_MAVPROXY") or shutil.which("mavproxy.py")
+    for cand in filter(None, [exe, "/tmp/mavproxy-venv/bin/mavproxy.py"]):
+        if Path(cand).exists():
+            py = Path(cand).parent / "python"
+            return [str(py), cand] if py.exists() else [cand]
+    try:
+        import MAVProxy  # noqa: F401
+    except ImportError:
+        return None
+    return [sys.executable, "-m", "MAVProxy.mavproxy"]
+
+
+def test_mavproxy_loads_a_wpl_file_into_our_vehicle_and_lists_it(tmp_path):
+    cmd = _mavproxy()
+    if cmd is None:
+        pytest.skip("MAVProxy not installed (pip install --no-deps mavproxy in a separate venv)")
+    from cosim.export.wpl import write_wpl
+
+    items = sample_items(5)
+    wpl = write_wpl(items, tmp_path / "m.waypoints", home=(53.72, 7.19, 0.0))
+    port = free_udp_port()
+    v = Vehicle()
+    link = UdpVehicleLink(v, [f"udpin:127.0.0.1:{port}"]).start()
+    try:
+        proc = subprocess.Popen(cmd + [f"--master=udpout:127.0.0.1:{port}", "--nowait",
+                                       f"--state-basedir={tmp_path}"],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                cwd=tmp_path, text=True)
+        deadline = time.monotonic() + 40
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        time.sleep(4.0)  # wait for the link (the --cmd route runs before the first heartbeat)
+        proc.stdin.write(f"wp load {wpl}\n")
+        proc.stdin.flush()
+        while time.monotonic() < deadline and len(v.lists[MISSION]) != len(items) + 1:
+            time.sleep(0.2)
+        proc.stdin.write(f"wp save {tmp_path / 'back.txt'}\n")
+        proc.stdin.flush()
+        while time.monotonic() < deadline and not (tmp_path / "back.txt").exists():
+            time.sleep(0.2)
+        time.sleep(0.5)
+        proc.stdin.write("exit\n")
+        proc.stdin.flush()
+        try:
+            out, _ = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    finally:
+        link.close()
+    # MAVProxy sends the file's line 0 (home) as seq 0 to a generic vehicle: home + our items
+    assert len(v.lists[MISSION]) == len(items) + 1, out[-2000:]
+    for got, want in zip(v.lists[MISSION][1:], items):
+        assert got.command == want.command and abs(got.x - want.x) <= 1 and abs(got.y - want.y) <= 1
+    back = (tmp_path / "back.txt").read_text().splitlines()
+    assert back[0].startswith("QGC WPL 110") and len(back) == len(items) + 2  # + header + home
