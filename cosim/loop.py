@@ -132,13 +132,14 @@ def _views(result: _drift.DriftResult, belief: Belief):
 
 def run(scenario: Scenario, planner: str | None = None, flight: str | None = None, seed: int | None = None,
         drift_result: _drift.DriftResult | None = None, instance: _drift.Instance | None = None,
-        live: list[str] | None = None, realtime: float | None = None) -> RunResult:
+        live: list[str] | None = None, realtime: float | None = None, mavlink: bool = True) -> RunResult:
     """Fly one scenario instance with one planner and flight model; the drift is cached per instance.
 
     The flying models get their missions as real MAVLink missions: MAVSDK (ground station) uploads every
     plan over UDP on loopback to our vehicle endpoint, whose committed mission is what the navigator flies
     (cosim.mavlink.layer). `live` adds outgoing links for an external ground station and `realtime` paces
-    the simulation at that many times wall time (None: as fast as it goes).
+    the simulation at that many times wall time (None: as fast as it goes). `mavlink=False` hands the
+    waypoints to the navigator directly (only for measuring what the MAVLink layer costs).
     """
     wall0 = time.perf_counter()
     planner = planner or scenario.search.planner
@@ -155,7 +156,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     home = (0.0, 0.0)  # the takeoff is the frame origin
     model = _make_model(sc, instance, flight, grid, home)
     flying = flight != "grid"
-    if flying:
+    layered = flying and mavlink
+    if layered:
         from cosim.mavlink.layer import MavlinkMissionLayer, Pacer
 
         model = MavlinkMissionLayer(model, instance.frame, home, altitude_m=sc.uav.altitude_m,
@@ -164,9 +166,9 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         pacer = Pacer(realtime)
     try:
         return _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0,
-                    pacer if flying and realtime else None)
+                    pacer if layered and realtime else None)
     finally:
-        if flying:
+        if layered:
             model.close()
 
 
