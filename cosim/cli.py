@@ -7,10 +7,8 @@ key and what is accepted, exit code 2, and nothing written.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -43,16 +41,9 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--scenario", help="scenario for wind and aircraft (default: the demo's)")
     h.add_argument("--out", type=Path, help="output folder (default runs/rehearse-<plan name>/)")
 
-    c = sub.add_parser("campaign", help="many seeded instances x planners on the same clouds: the paper's table")
-    c.add_argument("scenario")
-    c.add_argument("--runs", type=int, required=True, help="number of seeded instances")
-    c.add_argument("--planners", default="spiral,boustrophedon,bnb15,bnb35,bnb50",
-                   help="comma-separated planner names (default: the paper's five)")
-    c.add_argument("--seed", type=int, default=0, help="first instance seed (instances use seed, seed+1, ...)")
-    c.add_argument("--flight", default="grid")
-    c.add_argument("--workers", type=int, help="worker processes (default: one per core)")
-    c.add_argument("--out", type=Path, help="also write runs.jsonl and table.txt into this folder")
-    c.add_argument("--no-progress", action="store_true")
+    from cosim import campaign
+
+    campaign.add_arguments(sub)  # campaign and report: Dask runner, result store, tables and plots
 
     d = sub.add_parser("demo", help="run scenarios/demo.toml and say where the results are")
     d.add_argument("--out", type=Path, help="output folder (default runs/demo-<seed>-<planner>/)")
@@ -127,44 +118,6 @@ def _print_run(s: dict, out: Path) -> None:
     print(f"  results in {out}/ ({', '.join(files)})")
 
 
-def cmd_campaign(args) -> int:
-    from cosim import campaign
-
-    sc = _load(args.scenario)
-    if args.runs < 1:
-        raise UsageError("--runs: must be at least 1")
-    names = [n.strip() for n in args.planners.split(",") if n.strip()]
-    if not names:
-        raise UsageError("--planners: give at least one planner name")
-    _check_planners(names, sc)
-    _check_flight(args.flight)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: must be at least 1")
-    campaign.check_inputs(sc, args.seed)
-    t0 = time.perf_counter()
-    rows = campaign.run_campaign(sc, args.runs, names, seed=args.seed, workers=args.workers, flight=args.flight,
-                                 progress=not args.no_progress)
-    text = campaign.table_text(sc, rows, args.runs, args.seed)
-    print(text)
-    print(f"({len(rows)} runs in {time.perf_counter() - t0:.1f} s wall)")
-    for r in rows:
-        if r["status"] != "ok":
-            print(f"failed: seed {r['seed']} {r['planner']}: {r['reason']}", file=sys.stderr)
-    if args.out:
-        _write_campaign(args.out, rows, text)
-        print(f"runs and table in {args.out}/")
-    return 0
-
-
-def _write_campaign(out: Path, rows: list[dict], text: str) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    for name, content in (("runs.jsonl", "".join(json.dumps(r) + "\n" for r in rows)), ("table.txt", text + "\n")):
-        fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{name}.")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(content)
-        os.replace(tmp, out / name)
-
-
 def cmd_rehearse(args) -> int:
     from cosim import rehearse as _rehearse
     from cosim.resources import data_dir
@@ -204,7 +157,8 @@ def cmd_demo(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": cmd_run, "campaign": cmd_campaign, "demo": cmd_demo, "rehearse": cmd_rehearse}[args.command](args)
+        handlers = {"run": cmd_run, "demo": cmd_demo, "rehearse": cmd_rehearse}
+        return handlers[args.command](args) if args.command in handlers else args.handler(args)
     except ScenarioError as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)
         return 2

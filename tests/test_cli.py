@@ -122,18 +122,20 @@ def test_console_script_exit_code(tmp_path):
     assert "targets.spred_m" in proc.stderr and not (tmp_path / "runs").exists()
 
 
-def test_campaign_prints_the_papers_table(tmp_path, capsys):
+def test_campaign_prints_the_papers_table_and_stores_paired_runs(tmp_path, capsys):
+    import sqlite3
+
     sc = _write(tmp_path / "s.toml", GOOD)
-    out = tmp_path / "camp"
+    store = tmp_path / "c.sqlite"
     assert cli.main(["campaign", str(sc), "--runs", "3", "--planners", "spiral,bnb15", "--workers", "1",
-                     "--no-progress", "--out", str(out)]) == 0
+                     "--no-progress", "--store", str(store), "--out", str(tmp_path / "report")]) == 0
     text = capsys.readouterr().out
-    assert "N = 3" in text and "seed spread 300 m" in text
-    assert "spiral" in text and "bnb15" in text
-    rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
-    assert len(rows) == 6 and {r["planner"] for r in rows} == {"spiral", "bnb15"}
+    assert "spiral" in text and "bnb15" in text and "300" in text  # the seed spread is printed
+    rows = sqlite3.connect(store).execute("SELECT planner, seed, status FROM runs").fetchall()
+    assert len(rows) == 6 and {r[2] for r in rows} == {"ok"}
     # paired: both planners flew the same instances
-    assert sorted(r["seed"] for r in rows if r["planner"] == "spiral") == [0, 1, 2]
+    assert sorted(r[1] for r in rows if r[0] == "spiral") == sorted(r[1] for r in rows if r[0] == "bnb15") == [0, 1, 2]
+    assert (tmp_path / "report" / "runs.csv").is_file()
 
 
 @pytest.mark.parametrize("case", ["target on land", "missing forcing file", "unknown key"])
@@ -141,11 +143,12 @@ def test_campaign_bad_input_is_one_error_not_failed_rows(case, tmp_path, capsys)
     text, key, hint = BAD[case]
     sc = _write(tmp_path / "bad.toml", text)
     out = tmp_path / "camp"
+    store = tmp_path / "c.sqlite"
     code = cli.main(["campaign", str(sc), "--runs", "2", "--planners", "spiral", "--workers", "1",
-                     "--no-progress", "--out", str(out)])
+                     "--no-progress", "--store", str(store), "--out", str(out)])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1 and key in err and hint in err
-    assert not out.exists()
+    assert code == 2 and len(err.splitlines()) == 1 and key in err and hint in err, err
+    assert not out.exists() and not store.exists()
 
 
 SCHEMA_ERRORS = {
