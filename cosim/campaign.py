@@ -166,12 +166,14 @@ def _task(fn: Callable, scenario: Scenario, seed: int, pairs: list[tuple[str, st
         return [_failed(scenario, seed, p, f, f"{type(exc).__name__}: {exc}", tb) for p, f in pairs]
 
 
-def check_inputs(scenario: Scenario, seed: int) -> None:
-    """Fail fast on bad input before any worker starts: forcing files, their coverage, target placement."""
+def check_inputs(scenario: Scenario, seed: int, runs: int = 1) -> None:
+    """Fail fast on bad input before any worker starts: forcing files, their coverage, and the target
+    placement of every seed (bearings are drawn per seed; drawing them costs no drift)."""
     from cosim import forcing as _forcing
 
-    instance = _drift.make_instance(scenario, seed)
-    _drift.check_coverage(instance, _forcing.build(scenario))
+    source = _forcing.build(scenario)
+    for s in range(seed, seed + runs):
+        _drift.check_coverage(_drift.make_instance(scenario, s), source)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -348,6 +350,7 @@ def run_dask_campaign(variants: list[Variant], runs: int, planner_names: list[st
         if own_client:
             client, cluster = _open_client(scheduler, workers)
         bar = None
+        futures = {}  # before the try: the handler below cancels whatever was submitted
         try:
             client.register_plugin(PreloadPlugin(), name=PreloadPlugin.name)
             if progress:
@@ -358,7 +361,6 @@ def run_dask_campaign(variants: list[Variant], runs: int, planner_names: list[st
                 bar.set_postfix(failed=0)
             import distributed
 
-            futures = {}
             for v, s, missing in tasks:
                 fut = client.submit(_task, task_fn, v.scenario, s, missing, pure=False, retries=TASK_RETRIES,
                                     key=f"cosim-instance-{v.name}-{v.label}-{s}-{os.urandom(4).hex()}")
@@ -463,7 +465,7 @@ def prepare(args) -> tuple[list[Variant], list[str], list[str]]:
         for p in planners:
             _scenario.make_planner(v.scenario, p, key="--planners")
     for v in variants:
-        check_inputs(v.scenario, args.seed)
+        check_inputs(v.scenario, args.seed, args.runs)
     return variants, planners, flights
 
 

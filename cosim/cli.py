@@ -28,7 +28,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--planner", help="planner name (default: the scenario's search.planner)")
     r.add_argument("--flight", help="flight model (default: the scenario's search.flight)")
     r.add_argument("--seed", type=int, help="instance seed (default: the scenario's seed)")
-    r.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<seed>-<planner>/)")
+    r.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<seed>-<planner>[-<flight>]/)")
     r.add_argument("--no-map", action="store_true", help="skip map.png")
     r.add_argument("--mavlink", action="append", metavar="URL",
                    help="extra MAVLink link for an external ground station (flying models), e.g. "
@@ -46,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     campaign.add_arguments(sub)  # campaign and report: Dask runner, result store, tables and plots
 
     d = sub.add_parser("demo", help="run scenarios/demo.toml and say where the results are")
-    d.add_argument("--out", type=Path, help="output folder (default runs/demo-<seed>-<planner>/)")
+    d.add_argument("--out", type=Path, help="output folder (default runs/demo-4-bnb35-jsbsim/)")
     return p
 
 
@@ -79,6 +79,8 @@ def cmd_run(args) -> int:
     planner = args.planner or sc.search.planner
     flight = args.flight or sc.search.flight
     _check_planners([planner], sc)
+    if "," in flight:
+        raise UsageError(f"--flight: one flight model per run, got '{flight}' (campaigns take a list)")
     _check_flight(flight)
     if args.seed is not None and args.seed < 0:
         raise UsageError("--seed: must be a non-negative integer")
@@ -109,7 +111,8 @@ def _print_run(s: dict, out: Path) -> None:
     print(f"  belief POS {s['belief_pos']:.3f}  search-theory bound {s['search_bound']:.3f} "
           f"(cookie-cutter, sigma = seed spread {s['settings']['seed_spread_m']:.0f} m, time on scene "
           f"{', '.join(f'{t / 60:.1f}' for t in s['time_on_scene_s'])} min)")
-    print(f"  wall {s['wall_time_s']:.2f} s (drift {s['drift_wall_s']:.2f} s, planner {s['planner_wall_s']:.2f} s)")
+    drift = "cached" if s["drift_cached"] else f"{s['drift_wall_s']:.2f} s"
+    print(f"  wall: search {s['wall_time_s']:.2f} s (planner {s['planner_wall_s']:.2f} s of it), drift {drift}")
     if s["energy_left_wh"] is not None:
         print(f"  energy used {s['energy_used_wh']:.0f} Wh, left {s['energy_left_wh']:.0f} Wh")
     if s["status"] != "ok":

@@ -141,7 +141,6 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     the simulation at that many times wall time (None: as fast as it goes). `mavlink=False` hands the
     waypoints to the navigator directly (only for measuring what the MAVLink layer costs).
     """
-    wall0 = time.perf_counter()
     planner = planner or scenario.search.planner
     flight = flight or scenario.search.flight
     if flight not in FLIGHT_MODELS:
@@ -150,6 +149,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     plan_obj = make_planner(scenario, planner)
     instance = instance or _drift.make_instance(scenario, seed)
     result = drift_result or _drift.drift(instance)
+    # The run's wall time starts here: the landmask load (once per process) and the drift have their own.
+    wall0 = time.perf_counter()
 
     sc = scenario
     grid = CellGrid(sc.search.cell_m, sc.search.grid_size_m / 2.0)
@@ -157,19 +158,26 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     model = _make_model(sc, instance, flight, grid, home)
     flying = flight != "grid"
     layered = flying and mavlink
+    pacer = None
     if layered:
         from cosim.mavlink.layer import MavlinkMissionLayer, Pacer
 
+        pacer = Pacer(realtime) if realtime else None
         model = MavlinkMissionLayer(model, instance.frame, home, altitude_m=sc.uav.altitude_m,
                                     airspeed_mps=sc.uav.airspeed_mps, area_half_size_m=sc.search.grid_size_m / 2.0,
                                     start_time=sc.start_time, live=live)
-        pacer = Pacer(realtime)
     try:
-        return _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0,
-                    pacer if layered and realtime else None)
-    finally:
+        out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer)
+    except BaseException:
         if layered:
-            model.close()
+            try:
+                model.close()
+            except Exception:
+                pass  # the loop's own error is the one to report
+        raise
+    if layered:
+        model.close()
+    return out
 
 
 def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, planner: str, flight: str, plan_obj,
@@ -202,7 +210,7 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
                 # sees none removes none of its probability (so the bound stays a bound, and tight).
                 on_scene[k] += frame_dt_s
                 area_on_scene[k] += frame.footprint.area_m2
-            belief.observe(k, inside, pod)
+                belief.observe(k, inside, pod)
             te, tn = result.truth(k, frame.t_s)
             if detector.detect(bool(frame.footprint.contains(te, tn))):
                 belief.retire(k)
@@ -337,4 +345,4 @@ def _pos(belief: Belief) -> float:
     A found target's weights freeze at the find, so this is the expected success of the path, not the
     luck of the draw; it is what the search-theory bound limits.
     """
-    return 1.0 - float(np.mean([belief.mass(k) for k in range(belief.n_targets)]))
+    return max(0.0, 1.0 - float(np.mean([belief.mass(k) for k in range(belief.n_targets)])))

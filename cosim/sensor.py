@@ -447,8 +447,12 @@ class NewCoverage:
 
     def contains(self, east_m, north_m):
         inside = self.swept.contains(east_m, north_m)
-        if self.previous is not None:
-            inside &= ~self.previous.contains(east_m, north_m)
+        if self.previous is not None and np.ndim(inside) and inside.any():
+            # only the few candidates inside the hull need the second test
+            idx = np.flatnonzero(inside)
+            inside[idx] = ~self.previous.contains(np.asarray(east_m)[idx], np.asarray(north_m)[idx])
+        elif self.previous is not None and not np.ndim(inside):
+            inside = bool(inside) and not bool(self.previous.contains(east_m, north_m))
         return inside
 
     def corners(self) -> np.ndarray:

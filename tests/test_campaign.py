@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-distributed = pytest.importorskip("distributed")
+import distributed
 
 from cosim import campaign, scenario as _scenario, store as _store  # noqa: E402
 from cosim.report import campaign as report  # noqa: E402
