@@ -1,7 +1,10 @@
 """MAVLink layer cost: mission upload time for 10, 100 and 1000 items through MAVSDK to our vehicle, and the
-real-time factor of a JSBSim flight with the mission layer against the same flight bare, in the same run.
+real-time factor of a JSBSim flight with the mission layer against the same flight bare, in the same run:
+first a JSBSimFlight over a fixed lawnmower, then the real loop (`cosim.loop.run`, planner, belief, replans)
+on one scenario instance with `mavlink=True` and `mavlink=False`.
 
-Until the loop integration lands this flies a JSBSimFlight over a simple lawnmower waypoint list.
+    python benchmarks/bench_mavlink.py [--scenario scenarios/demo.toml] [--endurance-s S] [--repeats 2]
+                                       [--skip-uploads]
 """
 
 from __future__ import annotations
@@ -80,6 +83,50 @@ def rtf() -> None:
           f"(target < 20 %); {len(layer.tlog)} tlog frames")
 
 
+def loop_rtf(scenario: str, endurance_s: float | None, repeats: int = 2) -> None:
+    """The whole loop, layer on against off, on the same instance and drift; the truth is moved far away so
+    no find cuts either run short and both fly the whole endurance (the same flight, replans included)."""
+    from cosim import drift as _drift
+    from cosim import loop
+    from cosim.scenario import load
+
+    sc = load(scenario)
+    if endurance_s is not None:
+        sc = sc.model_copy(update={"uav": sc.uav.model_copy(update={"endurance_s": endurance_s})})
+    endurance_s = sc.uav.endurance_s
+    inst = _drift.make_instance(sc)
+    dr = _drift.drift(inst)
+    for k in range(len(dr.truth_east_m)):
+        dr.truth_east_m[k] = dr.truth_east_m[k] + 1e7
+    runs = {}
+    # alternated and the best of each kept: on a shared machine two bare runs differ by 10 % or more, and
+    # alternating spreads warm-up and load changes over both
+    for layered in (False, True) * repeats:
+        r = loop.run(sc, flight="jsbsim", instance=inst, drift_result=dr, mavlink=layered)
+        prev = runs.get(layered)
+        if prev is None or r.wall_time_s / r.sim_time_s < prev.wall_time_s / prev.sim_time_s:
+            runs[layered] = r
+    bare, lay = runs[False], runs[True]
+    for name, r in (("bare loop", bare), ("MAVLink loop", lay)):
+        print(f"{name:13s}: {r.sim_time_s:7.0f} s simulated in {r.wall_time_s:6.1f} s wall = "
+              f"{r.sim_time_s / r.wall_time_s:6.1f} x real time ({r.plans} plans, planner {r.planner_wall_s:.1f} s, "
+              f"ended: {r.end_reason})")
+    # per simulated second, in case the two runs end a few frames apart
+    cost = (lay.wall_time_s / lay.sim_time_s) / (bare.wall_time_s / bare.sim_time_s) - 1.0
+    print(f"loop {sc.name} (jsbsim, endurance {endurance_s:.0f} s): MAVLink layer cost {100 * cost:.1f} % "
+          f"(target < 20 %)")
+
+
 if __name__ == "__main__":
-    uploads()
-    rtf()
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenario", default="scenarios/demo.toml")
+    ap.add_argument("--endurance-s", type=float, help="override the scenario's endurance")
+    ap.add_argument("--repeats", type=int, default=2, help="runs of each, alternated (best kept)")
+    ap.add_argument("--skip-uploads", action="store_true")
+    a = ap.parse_args()
+    if not a.skip_uploads:
+        uploads()
+        rtf()
+    loop_rtf(a.scenario, a.endurance_s, a.repeats)

@@ -175,6 +175,13 @@ def waypoints_to_items(waypoints: Sequence[Waypoint], frame, altitude_m: float, 
     return _renumber(items)
 
 
+@dataclass(frozen=True)
+class MissionWaypoint(Waypoint):
+    """A waypoint that carries a DO_CHANGE_SPEED: the airspeed in force from the leg to it on."""
+
+    speed_mps: float | None = None
+
+
 @dataclass
 class NavMission:
     """What the navigator flies from a list of mission items, with the item behind each waypoint."""
@@ -210,6 +217,14 @@ def items_to_waypoints(items: Sequence[Item], frame, start: int = 0, home: tuple
     and loiter-to-altitude become a waypoint at their altitude, RTL and land end the list at home.
     """
     out = NavMission([], [])
+    cruise_mps = airspeed_mps
+    # A start past a DO_CHANGE_SPEED (set current, resume) still flies at the speed it set.
+    for it in items[:max(0, start)]:
+        if it.command == DO_CHANGE_SPEED and int(it.param1) in (0, 1) and it.param2 > 0:
+            out.speed_mps = airspeed_mps = float(it.param2)
+    # The speed the navigator must be told about: only a change from the cruise speed marks a waypoint, so
+    # plain missions keep plain Waypoints (a new mission starts at the cruise speed).
+    pending = airspeed_mps if airspeed_mps != cruise_mps else None
     jumps_left: dict[int, int] = {}
     executed = 0
     i = start
@@ -230,6 +245,8 @@ def items_to_waypoints(items: Sequence[Item], frame, start: int = 0, home: tuple
             continue
         if c == DO_CHANGE_SPEED:
             if int(it.param1) in (0, 1) and it.param2 > 0:  # airspeed or groundspeed
+                if float(it.param2) != airspeed_mps or pending is not None:
+                    pending = float(it.param2)
                 out.speed_mps = float(it.param2)
                 airspeed_mps = out.speed_mps
         elif c in (NAV_RETURN_TO_LAUNCH, NAV_LAND):
@@ -272,7 +289,11 @@ def items_to_waypoints(items: Sequence[Item], frame, start: int = 0, home: tuple
                 if not has_pos:
                     i += 1
                     continue  # the climb-out is the model's; a takeoff without a position adds no leg
-            out.waypoints.append(Waypoint(e, n, alt, acc, loiter_s))
+            if pending is not None:
+                out.waypoints.append(MissionWaypoint(e, n, alt, acc, loiter_s, speed_mps=pending))
+                pending = None
+            else:
+                out.waypoints.append(Waypoint(e, n, alt, acc, loiter_s))
             out.seq_of_waypoint.append(it.seq)
             prev_pos = (e, n)
         i += 1

@@ -387,7 +387,7 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
 # -- MAVProxy (installed separately with --no-deps; skipped when absent) ------------------------------------------
 def _mavproxy() -> list[str] | None:
     exe = os.environ.get("COSIM_MAVPROXY") or shutil.which("mavproxy.py")
-    for cand in filter(None, [exe, "/tmp/mavproxy-venv/bin/mavproxy.py"]):
+    for cand in filter(None, [exe]):
         if Path(cand).exists():
             py = Path(cand).parent / "python"
             return [str(py), cand] if py.exists() else [cand]
@@ -401,7 +401,7 @@ def _mavproxy() -> list[str] | None:
 def test_mavproxy_loads_a_wpl_file_into_our_vehicle_and_lists_it(tmp_path):
     cmd = _mavproxy()
     if cmd is None:
-        pytest.skip("MAVProxy not installed (pip install --no-deps mavproxy in a separate venv)")
+        pytest.skip("MAVProxy not installed (the README's test command installs it with --no-deps)")
     from cosim.export.wpl import write_wpl
 
     items = sample_items(5)

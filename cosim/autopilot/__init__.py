@@ -33,6 +33,9 @@ from cosim.flight import energy as _energy
 TAKEOFF_BANK_MAX_RAD = math.radians(15.0)  # ArduPlane limits roll near the ground (LEVEL_ROLL_LIMIT 5 deg)
 TAKEOFF_DONE_M = 5.0
 TAKEOFF_LINE_M = 10_000.0
+# DO_CHANGE_SPEED is clamped to the airframe's envelope (ArduPlane clamps to AIRSPEED_MIN/MAX likewise)
+AIRSPEED_MIN_MPS = 13.0
+AIRSPEED_MAX_MPS = 28.0
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,8 @@ class Autopilot:
                  area_half_size_m: float | None = None, loiter_radius_m: float = LOITER_RADIUS_M,
                  l1: L1Params = L1Params(), tecs_params: TecsParams = TecsParams(),
                  limits: AttitudeLimits = AttitudeLimits()):
-        self.airspeed_mps = airspeed_mps
+        self.airspeed_mps = airspeed_mps  # the TECS airspeed setpoint (the mission may change it)
+        self.cruise_airspeed_mps = airspeed_mps
         self.altitude_m = altitude_m
         self.battery = battery
         self.home = (float(home[0]), float(home[1]))
@@ -125,6 +129,10 @@ class Autopilot:
         l1_m = self.l1.damping * self.l1.period_s * max(vg, 1.0) / math.pi
         sp, reached = self.navigator.update(s.east_m, s.north_m, s.t_s, l1_m)
         self.setpoint = sp
+        # DO_CHANGE_SPEED: the shaper ramps TECS to the new setpoint, within what the airframe flies
+        wanted = self.navigator.speed_mps
+        v_sp = self.cruise_airspeed_mps if wanted is None else min(max(wanted, AIRSPEED_MIN_MPS), AIRSPEED_MAX_MPS)
+        self.airspeed_mps = v_sp
         if self.commander.mode == _cmd.AUTO and self.navigator.complete:
             self.commander.mode = _cmd.LOITER
         if sp.kind == "track":

@@ -64,6 +64,9 @@ class Navigator:
         self.loiter_until_s: float | None = None
         self.rtl = False
         self.loiter_centre: tuple[float, float] | None = None  # set when circling (done, RTL, loiter_s)
+        # Airspeed ordered by the mission (DO_CHANGE_SPEED, carried by cosim.mission.MissionWaypoint);
+        # None: the autopilot's cruise speed. It stays in force to the end of the mission, RTL included.
+        self.speed_mps: float | None = None
 
     # -- commands -----------------------------------------------------------------------------------
     def set_mission(self, waypoints, pos_e: float, pos_n: float) -> None:
@@ -72,6 +75,7 @@ class Navigator:
         self.prev = (pos_e, pos_n)
         self.loiter_until_s = None
         self.loiter_centre = None if self.waypoints else (pos_e, pos_n)
+        self.speed_mps = None  # a new mission starts at the cruise speed unless it says otherwise
 
     def return_to_launch(self, pos_e: float, pos_n: float) -> None:
         if not self.rtl:
@@ -110,6 +114,9 @@ class Navigator:
         reached = 0
         while not self.complete:
             wp = self.waypoints[self.index]
+            speed = getattr(wp, "speed_mps", None)
+            if speed is not None:  # the change-speed item sits before this waypoint: it is passed
+                self.speed_mps = float(speed)
             if self.loiter_until_s is not None:  # circling a loiter_s waypoint
                 if t_s < self.loiter_until_s:
                     return self._loiter((wp.east_m, wp.north_m), self._alt(wp)), reached

@@ -222,7 +222,7 @@ class PointMassFlight:
             self.phi = phi1
             self.hdot = max(-tp.sink_max_mps, min(tp.climb_max_mps, (h_sp - self.h) / tp.tau_h_s))
             self.h += self.hdot * dt
-            self.v += (self.airspeed_mps - self.v) * (1.0 - math.exp(-dt / AIRSPEED_TAU_S))
+            self.v += (self.autopilot.airspeed_mps - self.v) * (1.0 - math.exp(-dt / AIRSPEED_TAU_S))
             self._ticks += 1
             p = self._power()
             self.energy_left_wh -= 0.5 * (p + self._p_prev_w) * dt / 3600.0

@@ -28,6 +28,9 @@ from cosim.mission import FENCE, MISSION, POSITION_COMMANDS, RALLY, Item, NavMis
 # Rates on simulated time: a GCS watching at real time sees 1 Hz position, and the per-frame cost stays small
 TELEMETRY_FAST_PERIOD_S = 1.0  # position, attitude, HUD
 TELEMETRY_SLOW_PERIOD_S = 5.0  # status, battery, home, MISSION_CURRENT
+# The vehicle thread wakes on every datagram anyway; the poll only paces its wall-clock duties (1 Hz heartbeat,
+# 250 ms item timeouts), so 50 ms is ample, and fewer wake-ups take the GIL from the loop less often.
+LINK_POLL_S = 0.05
 
 
 @dataclass
@@ -126,7 +129,9 @@ class MavlinkMissionLayer:
         self.vehicle.home = (float(lat), float(lon), home_alt_amsl_m)
         port = free_udp_port()
         live = [live] if isinstance(live, str) else list(live or [])
-        self.link = UdpVehicleLink(self.vehicle, [f"udpout:127.0.0.1:{port}", *live]).start()
+        # the streams go to the live links only (the tlog records them all the same): see vehicle.TELEMETRY
+        self.link = UdpVehicleLink(self.vehicle, [f"udpout:127.0.0.1:{port}", *live],
+                                   telemetry_to=list(range(1, 1 + len(live))), poll_s=LINK_POLL_S).start()
         try:
             self.gcs = GroundStation(f"udpin://127.0.0.1:{port}", connect_timeout_s=connect_timeout_s)
         except Exception:
@@ -156,17 +161,26 @@ class MavlinkMissionLayer:
 
     def set_waypoints(self, waypoints) -> None:
         """Upload the waypoints as a mission (lockstep) and let the vehicle hand it to the navigator."""
+        items = waypoints_to_items(list(waypoints), self.geo, self.altitude_m, self.airspeed_mps,
+                                   takeoff=self.takeoff and not self._started, rtl=True)
+        self.upload_items(items)
+
+    def upload_items(self, items, fence=None, rally=None) -> None:
+        """Upload ready-made mission items (a rehearsed .plan) as they are, lockstep; the first upload also
+        sends the fence (given, else the scenario area if known) and rally points (given, else home) and
+        starts the mission."""
         t0 = time.perf_counter()
         self._drain()
         if not self._started:
-            if self.area_half_size_m:
+            if fence:
+                self.log.fence = list(fence)
+            elif self.area_half_size_m:
                 self.log.fence = fence_items(self.geo, self.area_half_size_m, self.home)
+            if self.log.fence:
                 self.log.transfers.append(self.gcs.upload(self.log.fence, FENCE))
-            self.log.rally = rally_items(self.geo, self.home, self.altitude_m)
+            self.log.rally = list(rally) if rally else rally_items(self.geo, self.home, self.altitude_m)
             self.log.transfers.append(self.gcs.upload(self.log.rally, RALLY))
-        items = waypoints_to_items(list(waypoints), self.geo, self.altitude_m, self.airspeed_mps,
-                                   takeoff=self.takeoff and not self._started, rtl=True)
-        self.log.transfers.append(self.gcs.upload(items, MISSION))
+        self.log.transfers.append(self.gcs.upload(list(items), MISSION))
         if not self._started:
             self.gcs.start()
             self._started = True

@@ -98,6 +98,12 @@ def _finite(*vals) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
+# The address the telemetry streams go to: every peer unless the link routes them (UdpVehicleLink's
+# `telemetry_to`). The mission layer's own MAVSDK ground station subscribes to none of them, so sending them
+# there only costs CPU on both sides; an external ground station gets them all.
+TELEMETRY = "telemetry"
+
+
 class Vehicle:
     def __init__(self, send: Callable[[bytes, object], None] | None = None, *, sysid: int = 1, compid: int = 1,
                  clock: Callable[[], float] = time.monotonic, on_commit=None, on_command=None, on_param=None,
@@ -236,22 +242,23 @@ class Vehicle:
             self._send(M.MAVLink_global_position_int_message(
                 t_ms, int(round(tel.lat_deg * 1e7)), int(round(tel.lon_deg * 1e7)), int(round(tel.alt_amsl_m * 1000)),
                 int(round(tel.rel_alt_m * 1000)), _i16(tel.vel_n_mps * 100), _i16(tel.vel_e_mps * 100),
-                _i16(tel.vel_d_mps * 100), hdg))
+                _i16(tel.vel_d_mps * 100), hdg), TELEMETRY)
             self._send(M.MAVLink_attitude_message(t_ms, tel.roll_rad, tel.pitch_rad, _wrap_pi(tel.yaw_rad), 0.0, 0.0,
-                                                  0.0))
+                                                  0.0), TELEMETRY)
             self._send(M.MAVLink_vfr_hud_message(tel.airspeed_mps, tel.groundspeed_mps, hdg // 100,
-                                                 max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps))
+                                                 max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps),
+                       TELEMETRY)
             if slow:
                 sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                            | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
                 self._send(M.MAVLink_sys_status_message(sensors, sensors, sensors, 0,
                                                         int(tel.voltage_v * 1000) & 0xFFFF, -1, tel.battery_pct,
-                                                        0, 0, 0, 0, 0, 0))
+                                                        0, 0, 0, 0, 0, 0), TELEMETRY)
                 self._send(M.MAVLink_battery_status_message(
                     0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
                     [int(tel.voltage_v * 1000) & 0xFFFF] + [65535] * 9, -1, -1,
-                    int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct))
-                self._send(self._home_msg())
+                    int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct), TELEMETRY)
+                self._send(self._home_msg(), TELEMETRY)
                 self._send(self.mission_current_msg())
 
     def item_reached(self, seq: int) -> None:
@@ -583,9 +590,12 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 class UdpVehicleLink:
     """Runs a Vehicle on its own thread over UDP endpoints: receive, tick (heartbeat, timeouts), send."""
 
-    def __init__(self, vehicle: Vehicle, endpoints: list[str], poll_s: float = 0.01):
+    def __init__(self, vehicle: Vehicle, endpoints: list[str], poll_s: float = 0.01,
+                 telemetry_to: list[int] | None = None):
+        """`telemetry_to`: indices of the endpoints that get the telemetry streams (None: all)."""
         self.vehicle = vehicle
         self.poll_s = poll_s
+        self.telemetry_to = set(range(len(endpoints)) if telemetry_to is None else telemetry_to)
         self._socks: list[socket.socket] = []
         self._peers: list[set] = []
         for url in endpoints:
@@ -608,7 +618,12 @@ class UdpVehicleLink:
         return self
 
     def _send(self, buf: bytes, addr) -> None:
-        targets = [addr] if addr is not None else [(i, p) for i, peers in enumerate(self._peers) for p in peers]
+        if addr == TELEMETRY:
+            targets = [(i, p) for i, peers in enumerate(self._peers) if i in self.telemetry_to for p in peers]
+        elif addr is not None:
+            targets = [addr]
+        else:
+            targets = [(i, p) for i, peers in enumerate(self._peers) for p in peers]
         for i, peer in targets:
             try:
                 self._socks[i].sendto(buf, peer)
