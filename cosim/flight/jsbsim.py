@@ -100,7 +100,50 @@ def _check_rates(physics_hz: int, guidance_hz: int, frame_hz: int) -> None:
                          f"({frame_hz}) must divide guidance_hz")
 
 
-class JSBSimFlight:
+class AutopilotFlight:
+    """The flight-model API both flying models share, on top of their `autopilot`, battery and true state.
+
+    Subclasses set autopilot, battery, cruise_power_w, energy_left_wh, _energy_home_wh, _exhausted,
+    footprint_fn, _pose and provide `_true_state()` (the NavState of the aircraft now).
+    """
+
+    @property
+    def exhausted(self) -> bool:
+        return self._exhausted
+
+    @property
+    def mode(self) -> str:
+        return self.autopilot.mode
+
+    @property
+    def waypoints_left(self) -> int:
+        return self.autopilot.navigator.waypoints_left
+
+    @property
+    def time_left_s(self) -> float:
+        if self._exhausted:
+            return 0.0
+        return _energy.time_left_s(self.energy_left_wh, self._energy_home_wh, self.battery, self.cruise_power_w)
+
+    def set_waypoints(self, waypoints) -> None:
+        s = self._true_state()
+        self.autopilot.set_mission(list(waypoints), s.east_m, s.north_m)
+        self._complete_signalled = False
+
+    def frame(self, reached: int = 0, footprint=None) -> Frame:
+        s = self._true_state()
+        fp = footprint if footprint is not None else self.footprint_fn(self._pose, self._pose)
+        return Frame(s.t_s, s.east_m, s.north_m, s.alt_m, s.yaw_rad % (2 * math.pi), s.airspeed_mps,
+                     math.hypot(s.vel_e_mps, s.vel_n_mps), fp, reached, s.roll_rad, s.pitch_rad,
+                     self.energy_left_wh, self.autopilot.mode)
+
+    def _end(self, failure: str | None = None, reason: str | None = None) -> None:
+        self._exhausted = True
+        self.failure = failure
+        self.end_reason = reason if failure is None else f"failure: {failure}"
+
+
+class JSBSimFlight(AutopilotFlight):
     name = "jsbsim"
 
     def __init__(self, frame: LocalFrame, start_time: datetime, forcing, airspeed_mps: float = 18.0,
@@ -298,41 +341,8 @@ class JSBSimFlight:
     def _pose_of(s: NavState) -> Pose:
         return Pose(s.t_s, s.east_m, s.north_m, s.alt_m, s.roll_rad, s.pitch_rad, s.yaw_rad)
 
-    # -- the flight-model API --------------------------------------------------------------------------
-    @property
-    def exhausted(self) -> bool:
-        return self._exhausted
-
-    @property
-    def mode(self) -> str:
-        return self.autopilot.mode
-
-    @property
-    def waypoints_left(self) -> int:
-        return self.autopilot.navigator.waypoints_left
-
-    @property
-    def time_left_s(self) -> float:
-        if self._exhausted:
-            return 0.0
-        return _energy.time_left_s(self.energy_left_wh, self._energy_home_wh, self.battery, self.cruise_power_w)
-
-    def set_waypoints(self, waypoints) -> None:
-        s = self._state
-        self.autopilot.set_mission(list(waypoints), s.east_m, s.north_m)
-        self._complete_signalled = False
-
-    def frame(self, reached: int = 0, footprint=None) -> Frame:
-        s = self._state
-        fp = footprint if footprint is not None else self.footprint_fn(self._pose, self._pose)
-        return Frame(s.t_s, s.east_m, s.north_m, s.alt_m, s.yaw_rad % (2 * math.pi), s.airspeed_mps,
-                     math.hypot(s.vel_e_mps, s.vel_n_mps), fp, reached, s.roll_rad, s.pitch_rad,
-                     self.energy_left_wh, self.autopilot.mode)
-
-    def _end(self, failure: str | None = None, reason: str | None = None) -> None:
-        self._exhausted = True
-        self.failure = failure
-        self.end_reason = reason if failure is None else f"failure: {failure}"
+    def _true_state(self) -> NavState:
+        return self._state
 
     def step(self) -> Frame | None:
         if self._exhausted:

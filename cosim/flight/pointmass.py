@@ -36,7 +36,7 @@ from cosim.autopilot.navigator import LOITER_RADIUS_M
 from cosim.flight import Frame
 from cosim.flight import aircraft as ac
 from cosim.flight import energy as _energy
-from cosim.flight.jsbsim import LAUNCH_AIRSPEED_MPS, LAUNCH_HEIGHT_M, STARTS, Pose, _check_rates, square_footprint
+from cosim.flight.jsbsim import AutopilotFlight, LAUNCH_AIRSPEED_MPS, LAUNCH_HEIGHT_M, STARTS, Pose, _check_rates, square_footprint
 from cosim.geo import LocalFrame
 
 THRUST_TO_BATTERY = 0.75 * 0.70
@@ -50,7 +50,7 @@ def cruise_trim(airspeed_mps: float, altitude_m: float, battery_h: int) -> tuple
     return t["electrical_power_w"], t["mass_kg"]
 
 
-class PointMassFlight:
+class PointMassFlight(AutopilotFlight):
     name = "pointmass"
 
     def __init__(self, frame: LocalFrame, start_time: datetime, forcing, airspeed_mps: float = 18.0,
@@ -147,35 +147,8 @@ class PointMassFlight:
     def _pose_now(self) -> Pose:
         return Pose(self.t_s, self.e, self.n, self.h, self.phi, 0.0, self.psi)
 
-    # -- the flight-model API ---------------------------------------------------------------------------
-    @property
-    def exhausted(self) -> bool:
-        return self._exhausted
-
-    @property
-    def mode(self) -> str:
-        return self.autopilot.mode
-
-    @property
-    def waypoints_left(self) -> int:
-        return self.autopilot.navigator.waypoints_left
-
-    @property
-    def time_left_s(self) -> float:
-        if self._exhausted:
-            return 0.0
-        return _energy.time_left_s(self.energy_left_wh, self._energy_home_wh, self.battery, self.cruise_power_w)
-
-    def set_waypoints(self, waypoints) -> None:
-        self.autopilot.set_mission(list(waypoints), self.e, self.n)
-        self._complete_signalled = False
-
-    def frame(self, reached: int = 0, footprint=None) -> Frame:
-        s = self._truth()
-        fp = footprint if footprint is not None else self.footprint_fn(self._pose, self._pose)
-        return Frame(s.t_s, s.east_m, s.north_m, s.alt_m, s.yaw_rad % (2 * math.pi), s.airspeed_mps,
-                     math.hypot(s.vel_e_mps, s.vel_n_mps), fp, reached, s.roll_rad, 0.0, self.energy_left_wh,
-                     self.autopilot.mode)
+    def _true_state(self) -> NavState:
+        return self._truth()
 
     def step(self) -> Frame | None:
         if self._exhausted:
@@ -197,8 +170,7 @@ class PointMassFlight:
                 s = self._truth()
             ap.failsafes(s, self.energy_left_wh, self._energy_home_wh)
             if ap.home_reached:
-                self._exhausted = True
-                self.end_reason = f"{ap.commander.rtl_reason}: returned home"
+                self._end(reason=f"{ap.commander.rtl_reason}: returned home")
                 return None
             # the point mass's accelerometer: its own kinematic acceleration (velocity change over the last
             # tick) seen as a body-axis specific force
@@ -228,9 +200,7 @@ class PointMassFlight:
             self.energy_left_wh -= 0.5 * (p + self._p_prev_w) * dt / 3600.0
             self._p_prev_w = p
             if not all(map(math.isfinite, (self.e, self.n, self.h, self.psi))):
-                self._exhausted = True
-                self.failure = "non-finite state"
-                self.end_reason = "failure: non-finite state"
+                self._end("non-finite state")
                 return None
         prev = self._pose
         self._pose = self._pose_now()
