@@ -3,8 +3,9 @@
 Bare: the trimmed sar_uav stepped by fdm.run() alone (the ceiling). Full loop: `cosim.loop.run` on a
 paper-10km instance with two targets of 10,000 particles each, the bnb35 planner, the JSBSim aircraft with
 the kalman estimator and the attitude-true camera, the belief update every frame; the truth is hidden so
-the search flies until the battery's reserve sends it home. Prints physics steps per second of both, their
-ratio (issue 3's target: >= 0.5), and the real-time factor (target: >= 300 x on one core).
+the search flies until the battery's reserve sends it home. Prints physics steps per second of bare JSBSim
+and of the loop without and with the MAVLink mission layer, their ratio (issue 3's target: >= 0.5), and the
+real-time factor (target: >= 300 x on one core).
 
     python benchmarks/bench_cosim.py
 """
@@ -35,13 +36,14 @@ for _ in range(n):
     fdm.run()
 bare = n / (time.perf_counter() - t0)
 
-t0 = time.perf_counter()
-res = loop.run(sc, instance=inst, drift_result=cloud)
-wall = time.perf_counter() - t0
-full = res.sim_time_s * PHYSICS_HZ / wall
 print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time)")
-print(f"full loop:            {full:9.0f} steps/s ({res.sim_time_s / wall:6.0f} x real time): "
-      f"{res.sim_time_s:.0f} s flown in {wall:.1f} s wall, planner {res.planner_wall_s:.2f} s, "
-      f"{len(res.track['t_s'])} sensor frames, ended: {res.end_reason}")
-print(f"ratio full / bare:    {full / bare:9.2f}  (target >= 0.5)")
-print(f"2 h search:           {7200.0 / (res.sim_time_s / wall):9.1f} s wall (target >= 300 x real time)")
+for label, mavlink in (("full loop", False), ("full loop + MAVLink", True)):
+    t0 = time.perf_counter()
+    res = loop.run(sc, instance=inst, drift_result=cloud, mavlink=mavlink)
+    wall = time.perf_counter() - t0
+    full = res.sim_time_s * PHYSICS_HZ / wall
+    print(f"{label + ':':<21} {full:9.0f} steps/s ({res.sim_time_s / wall:6.0f} x real time): "
+          f"{res.sim_time_s:.0f} s flown in {wall:.1f} s wall, planner {res.planner_wall_s:.2f} s, "
+          f"{len(res.track['t_s'])} sensor frames, ended: {res.end_reason}")
+    print(f"  ratio to bare:       {full / bare:9.2f}  (target >= 0.5); a 2 h search takes "
+          f"{7200.0 / (res.sim_time_s / wall):.1f} s wall (target >= 300 x real time)")

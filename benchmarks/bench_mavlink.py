@@ -121,7 +121,7 @@ if __name__ == "__main__":
     import argparse
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--scenario", default="scenarios/demo.toml")
+    ap.add_argument("--scenario", default="demo", help="scenario file or shipped name")
     ap.add_argument("--endurance-s", type=float, help="override the scenario's endurance")
     ap.add_argument("--repeats", type=int, default=2, help="runs of each, alternated (best kept)")
     ap.add_argument("--skip-uploads", action="store_true")
