@@ -22,7 +22,7 @@ from cosim.geo import CellGrid
 from cosim.mission import merge_legs
 from cosim.metrics import RunMetrics, cookie_cutter_bound
 from cosim.scenario import Scenario, ScenarioError, make_planner
-from cosim.sensor import Camera, Detector, Pose as CameraPose, frame_coverage
+from cosim.sensor import Camera, Detector, coverage_footprint_fn
 from planners.base import Limits, Plan, TargetView, VehicleState, View, Waypoint
 
 G0_MPS2 = 9.80665
@@ -317,19 +317,7 @@ def _make_model(sc: Scenario, instance: _drift.Instance, flight: str, grid: Cell
     fov = sc.uav.camera_fov_deg
     camera = Camera(fov, fov, mounting=sc.uav.camera_mount)
 
-    last: dict = {}  # the previous frame's pose and projection, reused by the next frame
-
-    def footprint(prev, pose):
-        """What the camera newly covers between the previous frame's pose and this one (attitude-true)."""
-        cur = CameraPose(pose.east_m, pose.north_m, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
-        if prev is None or prev is pose:
-            coverage, _ = frame_coverage(camera, None, cur)
-            return coverage
-        before = CameraPose(prev.east_m, prev.north_m, prev.alt_m, prev.roll_rad, prev.pitch_rad, prev.yaw_rad)
-        reuse = last.get("projection") if last.get("pose") == before else None
-        coverage, last["projection"] = frame_coverage(camera, before, cur, reuse)
-        last["pose"] = cur
-        return coverage
+    footprint = coverage_footprint_fn(camera)
 
     return make_flight(flight, frame=instance.frame, start_time=sc.start_time, forcing=_forcing.build(sc),
                        airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m,

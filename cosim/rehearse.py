@@ -60,7 +60,7 @@ def rehearse(plan_path, scenario: Scenario, out_dir=None, *, map_png: bool = Tru
     from cosim.flight.jsbsim import JSBSimFlight
     from cosim.mavlink.layer import MavlinkMissionLayer
     from cosim.mission import POSITION_COMMANDS, items_to_waypoints
-    from cosim.sensor import Camera, Pose as CameraPose, frame_coverage
+    from cosim.sensor import Camera, coverage_footprint_fn
 
     wall0 = time.perf_counter()
     items, fence, rally, home, warnings = load_items(plan_path)
@@ -82,18 +82,7 @@ def rehearse(plan_path, scenario: Scenario, out_dir=None, *, map_png: bool = Tru
     warnings = warnings + nav.warnings
     fov = sc.uav.camera_fov_deg
     camera = Camera(fov, fov, mounting=sc.uav.camera_mount)
-    last: dict = {}  # the previous frame's pose and projection, reused by the next frame (as the loop does)
-
-    def footprint(prev, pose):
-        """What the camera newly covers between the previous frame's pose and this one (attitude-true)."""
-        cur = CameraPose(pose.east_m, pose.north_m, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
-        if prev is None or prev is pose:
-            return frame_coverage(camera, None, cur)[0]
-        before = CameraPose(prev.east_m, prev.north_m, prev.alt_m, prev.roll_rad, prev.pitch_rad, prev.yaw_rad)
-        reuse = last.get("projection") if last.get("pose") == before else None
-        coverage, last["projection"] = frame_coverage(camera, before, cur, reuse)
-        last["pose"] = cur
-        return coverage
+    footprint = coverage_footprint_fn(camera)
 
     # Launched from home when the plan takes off; otherwise in the air over home, heading for the first leg.
     takeoff = nav.takeoff_alt_m is not None

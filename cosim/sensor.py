@@ -469,3 +469,26 @@ def frame_coverage(camera: Camera, prev_pose: Pose | None, pose: Pose,
     before = prev_projection if prev_projection is not None else camera.project(prev_pose)
     swept = swept_footprint(before.corners_en, now.corners_en, degraded=before.degraded or now.degraded)
     return NewCoverage(swept, PolygonFootprint(before.corners_en, degraded=before.degraded)), now
+
+
+def coverage_footprint_fn(camera: Camera):
+    """The `footprint_fn(prev_pose, pose)` the flying models call once per sensor frame: what the camera
+    newly covers since the previous frame (NewCoverage). Poses are any objects with east_m, north_m, alt_m,
+    roll_rad, pitch_rad, yaw_rad; each pose is projected once (the last projection is reused as the next
+    frame's previous one)."""
+    last: dict = {}
+
+    def as_pose(p) -> Pose:
+        return Pose(p.east_m, p.north_m, p.alt_m, p.roll_rad, p.pitch_rad, p.yaw_rad)
+
+    def footprint(prev, pose) -> NewCoverage:
+        cur = as_pose(pose)
+        if prev is None or prev is pose:
+            return frame_coverage(camera, None, cur)[0]
+        before = as_pose(prev)
+        reuse = last.get("projection") if last.get("pose") == before else None
+        coverage, last["projection"] = frame_coverage(camera, before, cur, reuse)
+        last["pose"] = cur
+        return coverage
+
+    return footprint
