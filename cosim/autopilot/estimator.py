@@ -27,6 +27,18 @@ with u the trapezoid mean of the previous and the current sample, and C_nb the b
 Rz(psi) Ry(theta) Rx(phi). GPS updates position and velocity (H = I), the barometer the height. The bias
 is left to the GPS velocity updates (over 0.2 s it moves the position by b dt^2 / 2 < 1 mm) and covered
 by sigma_u.
+
+Steady state: F, B, Q, H and R are constant while the fix interval is, so the covariance recursion (the
+Riccati equation, which does not depend on the measurements) converges to a fixed P and gain K (here within
+about two minutes of flight: the relative change of P halves every 5 s). Once filterpy's posterior P
+changes by less than STEADY_RTOL (relative) from one fix to the next, the filter keeps that P and K and
+each fix only does x = F x + B u; x += K (z - H x): what filterpy would compute to within that tolerance
+(an hour's flight differs by < 1e-7 m, tests/test_autopilot.py), at a fifth of the cost. kf.x then holds
+the posterior of the last full update and `x_post` the current one. A change of the fix interval goes
+back to the full filterpy recursion until it converges again.
+
+Noise: standard normals are drawn from the Generator in blocks of NOISE_BLOCK and consumed in order, so
+the same seed gives the same flight.
 """
 
 from __future__ import annotations
@@ -38,6 +50,8 @@ import numpy as np
 from cosim.autopilot import NavState
 
 G = 9.80665
+STEADY_RTOL = 1e-9  # relative change of P between fixes below which the gain is frozen
+NOISE_BLOCK = 4096
 
 
 def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
@@ -116,11 +130,26 @@ class GpsImuKalman:
         self._init = False
         self._q_sigma = process_sigma_mps2
         self._F_dt = -1.0
+        self._K_ss: list | None = None  # the steady-state gain (rows), once the covariance has converged
+        self.steady_rtol = STEADY_RTOL  # 0 keeps the full filterpy recursion at every fix
+        self.full_updates = 0  # fixes that ran filterpy's predict and update (the rest used the steady gain)
+        self._z: list[float] = []
+        self._zi = 0
 
-    def _gps(self, true: NavState) -> np.ndarray:
+    def _normals(self, k: int) -> list[float]:
+        """The next k standard normals of this filter's stream (drawn NOISE_BLOCK at a time)."""
+        i = self._zi
+        if i + k > len(self._z):
+            self._z = self.rng.standard_normal(NOISE_BLOCK).tolist()
+            i = 0
+        self._zi = i + k
+        return self._z[i:i + k]
+
+    def _gps(self, true: NavState) -> list[float]:
         sp, sa, sv = self.sig[:3]
-        x = np.array([true.east_m, true.north_m, true.alt_m, true.vel_e_mps, true.vel_n_mps, true.climb_mps])
-        return x + self.rng.normal(0.0, [sp, sp, sa, sv, sv, sv])
+        z = self._normals(6)
+        return [true.east_m + sp * z[0], true.north_m + sp * z[1], true.alt_m + sa * z[2],
+                true.vel_e_mps + sv * z[3], true.vel_n_mps + sv * z[4], true.climb_mps + sv * z[5]]
 
     def update(self, true: NavState, imu_body_mps2) -> NavState:
         """One guidance tick: the true state (for the GPS, baro, AHRS and pitot models) and the true body
@@ -134,20 +163,21 @@ class GpsImuKalman:
         """
         kf = self.kf
         sb, sas, satt, sacc = self.sig[3:]
-        z = self.rng.normal(0.0, 1.0, 8)  # AHRS (3), accelerometer (3), barometer, pitot: one draw per tick
-        roll = true.roll_rad + satt * float(z[0])
-        pitch = true.pitch_rad + satt * float(z[1])
-        yaw = true.yaw_rad + satt * float(z[2])
+        z = self._normals(8)  # AHRS (3), accelerometer (3), barometer, pitot
+        roll = true.roll_rad + satt * z[0]
+        pitch = true.pitch_rad + satt * z[1]
+        yaw = true.yaw_rad + satt * z[2]
         b = self.accel_bias_mps2
-        f_m = (imu_body_mps2[0] + b[0] + sacc * float(z[3]), imu_body_mps2[1] + b[1] + sacc * float(z[4]),
-               imu_body_mps2[2] + b[2] + sacc * float(z[5]))
+        f_m = (imu_body_mps2[0] + b[0] + sacc * z[3], imu_body_mps2[1] + b[1] + sacc * z[4],
+               imu_body_mps2[2] + b[2] + sacc * z[5])
         u = accel_enu_from_specific_force(f_m, roll, pitch, yaw)
-        baro = true.alt_m + sb * float(z[6])
+        baro = true.alt_m + sb * z[6]
         if not self._init:
-            kf.x = self._gps(true)
+            kf.x = np.array(self._gps(true))
             self._init = True
             self._next_gps_s = true.t_s + self.gps_period_s
-            self._x = [float(v) for v in kf.x]
+            self.x_post = kf.x.tolist()  # the filter's posterior (kf.x is refreshed from it at a full update)
+            self._x = list(self.x_post)  # the dead-reckoned estimate between fixes
             self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
         else:
             up, dt = self._u_prev, self.dt_s
@@ -165,7 +195,7 @@ class GpsImuKalman:
         self._u_prev = u
         x = self._x
         return NavState(true.t_s, x[0], x[1], x[2], x[3], x[4], x[5],
-                        true.airspeed_mps + sas * float(z[7]), roll, pitch, yaw)
+                        true.airspeed_mps + sas * z[7], roll, pitch, yaw)
 
     def _fix(self, true: NavState) -> None:
         kf, n = self.kf, self._n
@@ -176,11 +206,31 @@ class GpsImuKalman:
             self._B = np.vstack([0.5 * t_int * t_int * i3, t_int * i3])
             self._Q = self._B @ self._B.T * self._q_sigma ** 2 / max(n, 1) + np.eye(6) * 1e-6 * n
             self._F_dt = t_int
-        u_mean = np.array(self._u_sum) / n
-        kf.predict(u=u_mean, B=self._B, F=self._F, Q=self._Q)
-        self._fix_R[6, 6] = self._baro_var_m2 / n
-        kf.update(np.append(self._gps(true), self._baro_sum / n), R=self._fix_R, H=self._fix_H)
-        self._x = [float(v) for v in kf.x]
+            self._K_ss = None
+        if self._K_ss is not None:
+            # x = F x + B u (F, B of the fix interval T), then x += K (z - H x), in plain floats: on
+            # six states numpy's per-call cost is most of the work
+            t, x, g = t_int, self.x_post, self._gps(true)
+            u = [a / n for a in self._u_sum]
+            pred = [x[i] + x[i + 3] * t + 0.5 * u[i] * t * t for i in range(3)] + [x[i + 3] + u[i] * t
+                                                                                for i in range(3)]
+            y = [g[i] - pred[i] for i in range(6)]
+            y.append(self._baro_sum / n - pred[2])
+            self.x_post = [p + sum(k * e for k, e in zip(row, y)) for p, row in zip(pred, self._K_ss)]
+            self._x = list(self.x_post)
+        else:
+            u_mean = np.array(self._u_sum) / n
+            z = np.array(self._gps(true) + [self._baro_sum / n])
+            kf.x = np.array(self.x_post)
+            p_before = kf.P.copy()
+            kf.predict(u=u_mean, B=self._B, F=self._F, Q=self._Q)
+            self._fix_R[6, 6] = self._baro_var_m2 / n
+            kf.update(z, R=self._fix_R, H=self._fix_H)
+            self.full_updates += 1
+            if np.abs(kf.P - p_before).max() <= self.steady_rtol * np.abs(kf.P).max():
+                self._K_ss = kf.K.tolist()
+            self.x_post = kf.x.tolist()
+            self._x = list(self.x_post)
         self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
 
 
