@@ -149,6 +149,46 @@ def test_failure_checks():
     assert cmd.outside_area(1001.0, 0.0, 0.0, 0.0, 1000.0) and not cmd.outside_area(999.0, -999.0, 0, 0, 1000.0)
 
 
+def test_health_of_decides_as_check_failure_does():
+    # the flight models' fast path must give the same failures, at the same tick, as the Health sample
+    ok = (100.0, False, 0.05, 0.1, True)
+    stall = (100.0, False, math.radians(25.0), 0.0, True)
+    spin = (100.0, False, 0.05, 4.5, True)
+    phases = {  # what happens, then which failure must end it
+        "stall/spin: angle of attack beyond limits": [ok] * 20 + [stall] * 30 + [ok] * 5 + [spin] * 5 + [ok] * 5
+        + [stall] * 50,
+        "stall/spin: roll rate beyond limits": [ok] * 5 + [spin] * 9 + [ok] + [spin] * 20,
+        "sea impact": [ok] * 5 + [(100.0, True, 0.05, 0.0, True)],
+        "non-finite state": [ok] * 5 + [(math.nan, False, 0.05, 0.0, False)],
+    }
+    for expected, samples in phases.items():
+        fast, slow = cmd.Commander(), cmd.Commander()
+        for k, h in enumerate(samples):
+            a = fast.health_of(*h, 0.05)
+            assert a == slow.health(cmd.Health(*h), 0.05) and fast._timers == slow._timers
+            if a is not None:
+                break
+        assert a == expected and k >= len(samples) - 15  # the short excursions before did not end it
+
+
+def test_steady_state_gain_gives_what_the_full_filterpy_recursion_gives():
+    def fly(rtol):
+        f = est.make("kalman", np.random.default_rng(3), 0.1)
+        f.steady_rtol = rtol
+        out = []
+        for k in range(6000):  # 10 min at 10 Hz, manoeuvring
+            t = k * 0.1
+            truth = NavState(t, 5.0 * t + 30.0 * math.sin(t / 7.0), 17.0 * t, 100.0 + math.sin(t / 5.0), 5.0,
+                             17.0, 0.2 * math.cos(t / 5.0), 18.0, 0.1, 0.05, 0.3)
+            out.append(tuple(f.update(truth, (0.3 * math.sin(t), 0.0, -est.G)))[1:7])
+        return np.array(out), f
+
+    steady, fs = fly(est.STEADY_RTOL)
+    full, ff = fly(0.0)
+    assert ff.full_updates == 2999 and fs.full_updates < 1000  # the gain froze within the first 200 s
+    assert np.abs(steady - full).max() < 1e-6  # metres and m/s
+
+
 def test_kalman_estimator_tracks_a_constant_velocity_truth():
     rng = np.random.default_rng(4)
     f = est.make("kalman", rng, 0.05)

@@ -291,7 +291,7 @@ def test_truth_estimator_passes_the_state_through_exactly():
 
     m.estimator.update = spy
     fly(m, 10.0)
-    assert len(pairs) == 200 and all(out == true for true, out in pairs)
+    assert len(pairs) == 10 * m.guidance_hz and all(out is true for true, out in pairs)
     assert m.estimate == pairs[-1][0]
 
 

@@ -21,7 +21,8 @@ the same object, so the two models differ only in the plant.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
+from typing import NamedTuple
 
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint
@@ -38,9 +39,9 @@ AIRSPEED_MIN_MPS = 13.0
 AIRSPEED_MAX_MPS = 28.0
 
 
-@dataclass(frozen=True)
-class NavState:
-    """The estimated vehicle state the autopilot flies on (local frame, SI)."""
+class NavState(NamedTuple):
+    """The estimated vehicle state the autopilot flies on (local frame, SI). A NamedTuple, not a frozen
+    dataclass: the flight models build two per guidance tick, and a tuple is 4x cheaper to make."""
 
     t_s: float
     east_m: float
@@ -68,6 +69,7 @@ class Autopilot:
         self.area_half_size_m = area_half_size_m
         self.l1 = replace(l1, bank_max_rad=min(l1.bank_max_rad, limits.bank_max_rad))
         self.tecs_params = tecs_params
+        self._tecs_arr = tecs_params.as_array()
         self.limits = limits
         self.navigator = Navigator(altitude_m, self.home[0], self.home[1], loiter_radius_m)
         self.commander = _cmd.Commander()
@@ -159,7 +161,7 @@ class Autopilot:
         else:
             h_ref, hdot_ff, v_ref, vdot_ff = alt_sp_m, 0.0, self.airspeed_mps, 0.0
         out, self._tecs = tecs(h_ref, v_ref, s.alt_m, s.climb_mps, v, self._vdot, s.roll_rad, dt_s, self._tecs,
-                               self.tecs_params, hdot_ff, vdot_ff)
+                               self._tecs_arr, hdot_ff, vdot_ff)
         return out
 
     def _climb_out(self, s: NavState, dt_s: float) -> AttitudeSetpoint:

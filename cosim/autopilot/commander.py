@@ -17,7 +17,7 @@ and circles there. Failsafes, checked every guidance tick:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 AUTO, LOITER, RTL, TAKEOFF = "AUTO", "LOITER", "RTL", "TAKEOFF"
 ALPHA_MAX_RAD = math.radians(18.0)  # CL_max at 14 deg; well past it the wing is stalled
@@ -27,8 +27,7 @@ ROLL_RATE_MAX_RPS = 4.0
 ROLL_RATE_TIME_S = 0.5
 
 
-@dataclass(frozen=True)
-class Health:
+class Health(NamedTuple):
     alt_agl_m: float
     wet: bool
     alpha_rad: float
@@ -36,8 +35,7 @@ class Health:
     finite: bool
 
 
-@dataclass(frozen=True)
-class FailureTimers:
+class FailureTimers(NamedTuple):
     alpha_s: float = 0.0
     roll_rate_s: float = 0.0
 
@@ -74,6 +72,16 @@ class Commander:
         if self.failure is None:
             self.failure, self._timers = check_failure(h, self._timers, dt_s)
         return self.failure
+
+    def health_of(self, alt_agl_m: float, wet: bool, alpha_rad: float, roll_rate_rps: float, finite: bool,
+                  dt_s: float) -> str | None:
+        """`health` from the values, for the flight models' every-tick call: a healthy sample with no timer
+        running (the usual case) is decided without building the Health sample; the result is the same."""
+        if (finite and not wet and alt_agl_m > 0.0 and ALPHA_MIN_RAD <= alpha_rad <= ALPHA_MAX_RAD
+                and abs(roll_rate_rps) <= ROLL_RATE_MAX_RPS and self.failure is None
+                and not (self._timers.alpha_s or self._timers.roll_rate_s)):
+            return None
+        return self.health(Health(alt_agl_m, wet, alpha_rad, roll_rate_rps, finite), dt_s)
 
     def order_rtl(self, reason: str) -> bool:
         """Switch to RTL (once); True if this call changed the mode."""

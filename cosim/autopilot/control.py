@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 ROLL_CMD = "ap/roll-cmd-rad"
 PITCH_CMD = "ap/pitch-cmd-rad"
@@ -37,8 +38,7 @@ class AttitudeLimits:
     roll_rate_max_rps: float = math.radians(90.0)
 
 
-@dataclass(frozen=True)
-class AttitudeSetpoint:
+class AttitudeSetpoint(NamedTuple):
     roll_rad: float
     pitch_rad: float
     throttle: float

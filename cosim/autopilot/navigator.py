@@ -18,14 +18,13 @@ home. The navigator holds the mission state; its output is a frozen `NavSetpoint
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 WP_RADIUS_M = 90.0  # ArduPlane WP_RADIUS default
 LOITER_RADIUS_M = 80.0  # a 25 deg bank circle at 18 m/s is 71 m
 
 
-@dataclass(frozen=True)
-class NavSetpoint:
+class NavSetpoint(NamedTuple):
     kind: str  # "track" or "loiter"
     prev_e: float
     prev_n: float

@@ -1,9 +1,11 @@
 """The 6-DOF flight model: the JSBSim aircraft sar_uav flown by the cosim autopilot in the scenario's wind.
 
-Clock: JSBSim steps at physics_hz (120 Hz); the Python autopilot (estimator, navigator, L1 + TECS guidance,
-commander) runs at guidance_hz (20 Hz, an integer divisor); the attitude loops run inside JSBSim at the
-physics rate (aircraft/sar_uav/systems/sar_uav_autopilot.xml). `step()` advances one sensor frame
-(physics_hz / frame_hz steps) and returns a `Frame` with the footprint from `footprint_fn(prev, pose)`.
+Clock: JSBSim steps at physics_hz (120 Hz); the Python autopilot (estimator, navigator, L1 + TECS
+guidance, commander) runs at guidance_hz (10 Hz, an integer divisor; ArduPlane's scheduler runs navigate
+and update_alt, i.e. L1 and TECS's pitch and throttle demands, at 10 Hz: ArduPlane/ArduPlane.cpp); the
+attitude loops run inside JSBSim at the physics rate (aircraft/sar_uav/systems/sar_uav_autopilot.xml).
+`step()` advances one sensor frame (physics_hz / frame_hz steps) and returns a `Frame` with the footprint
+from `footprint_fn(prev, pose)`.
 
 Wind: every `wind_update_s` of simulated time the forcing's wind at the aircraft's altitude, position and
 time is written to atmosphere/wind-north-fps and wind-east-fps (air-mass velocity, the direction it blows
@@ -51,6 +53,10 @@ from cosim.geo import LocalFrame
 from cosim.sensor import RectFootprint
 
 FT = ac.FT
+G0 = ac.G0
+# Every structure contact of sar_uav (aircraft/sar_uav/sar_uav.xml) is within 1.6 m of the CG: above this
+# height none of them can touch the sea.
+CONTACT_REACH_M = 5.0
 TURBULENCE_SEVERITY = {"off": 0, "light": 3, "moderate": 4, "severe": 6}  # MIL-F-8785C milspec levels
 # Below 1000 ft JSBSim's MIL-F-8785C model scales the intensity with the 20 ft wind only (sigma_w = 0.1 W20)
 # and ignores the severity; the specification's low-altitude light / moderate / severe levels are
@@ -149,7 +155,7 @@ class JSBSimFlight(AutopilotFlight):
     def __init__(self, frame: LocalFrame, start_time: datetime, forcing, airspeed_mps: float = 18.0,
                  altitude_m: float = 100.0, endurance_s: float = 7200.0, footprint_fn=None,
                  rng: np.random.Generator | None = None, turbulence: str = "off",
-                 area_half_size_m: float | None = None, physics_hz: int = 120, guidance_hz: int = 20,
+                 area_half_size_m: float | None = None, physics_hz: int = 120, guidance_hz: int = 10,
                  frame_hz: int = 2, start: str = "air", start_east_m: float = 0.0, start_north_m: float = 0.0,
                  start_heading_deg: float = 0.0, home: tuple[float, float] = (0.0, 0.0),
                  estimator: str = "truth", loiter_radius_m: float = LOITER_RADIUS_M,
@@ -355,19 +361,23 @@ class JSBSimFlight(AutopilotFlight):
         rd, wow = self._rd, self._wow
         dt = self.dt_tick_s
         s = self._state
+        set_roll, set_pitch, set_thr, run = self._set_roll, self._set_pitch, self._set_thr, self._run
+        steps, commander, estimator = self.steps_per_tick, ap.commander, self.estimator
         for _ in range(self.ticks_per_frame):
-            # commander: health, energy, failsafes
+            # commander: health, energy, failsafes. The structure contacts are within CONTACT_REACH_M of
+            # the CG, so above that height none can be wet and their WOW flags are not read.
             alpha, p_rate = rd[10](), rd[11]()
-            finite = math.isfinite(s.alt_m) and math.isfinite(s.airspeed_mps) and math.isfinite(alpha)
-            wet = any(w() > 0.5 for w in wow)
-            failure = ap.commander.health(_cmd.Health(s.alt_m, wet, alpha, p_rate, finite), dt)
+            alt = s.alt_m
+            finite = math.isfinite(alt) and math.isfinite(s.airspeed_mps) and math.isfinite(alpha)
+            wet = alt < CONTACT_REACH_M and any(w() > 0.5 for w in wow)
+            failure = commander.health_of(alt, wet, alpha, p_rate, finite, dt)
             if failure is not None:
                 self._end(failure)
                 return None
             if s.t_s >= self._next_wind_s:
                 self._next_wind_s += self.wind_update_s
                 lat, lon = rd[0](), rd[1]()
-                we, wn = self._wind(lat, lon, s.alt_m)
+                we, wn = self._wind(lat, lon, alt)
                 self._set_we(we / FT)
                 self._set_wn(wn / FT)
                 if self.turbulence != "off":
@@ -379,18 +389,16 @@ class JSBSimFlight(AutopilotFlight):
                 return None
             # estimator -> autopilot -> JSBSim; the accelerometer reads the specific force at the CG,
             # body axes: JSBSim's load factors times g (Nz is positive up, body z is down)
-            imu = (rd[13]() * ac.G0, rd[14]() * ac.G0, -rd[15]() * ac.G0)
-            est = self.estimator.update(s, imu)
+            est = estimator.update(s, (rd[13]() * G0, rd[14]() * G0, -rd[15]() * G0))
             self.estimate = est
             sp, r = ap.update(est, dt)
             reached += r
-            self._set_roll(sp.roll_rad if self.roll_override_rad is None else self.roll_override_rad)
-            self._set_pitch(sp.pitch_rad)
-            self._set_thr(sp.throttle)
-            run = self._run
-            for _ in range(self.steps_per_tick):
+            set_roll(sp.roll_rad if self.roll_override_rad is None else self.roll_override_rad)
+            set_pitch(sp.pitch_rad)
+            set_thr(sp.throttle)
+            for _ in range(steps):
                 run()
-            self._t_steps += self.steps_per_tick
+            self._t_steps += steps
             p = rd[12]()
             self.energy_left_wh -= 0.5 * (p + self._p_prev_w) * dt / 3600.0
             self._p_prev_w = p
