@@ -27,7 +27,7 @@ from typing import NamedTuple
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint
 from cosim.autopilot.guidance import (AIRSPEED_LIMITS, L1Params, SetpointShaper, TecsParams, TecsState,
-                                     altitude_limits, l1_loiter, l1_track, tecs)
+                                     _l1_loiter, _l1_track, _tecs, altitude_limits, l1_track)
 from cosim.autopilot.navigator import LOITER_RADIUS_M, Navigator, NavSetpoint
 from cosim.flight import energy as _energy
 
@@ -137,19 +137,22 @@ class Autopilot:
         self.airspeed_mps = v_sp
         if self.commander.mode == _cmd.AUTO and self.navigator.complete:
             self.commander.mode = _cmd.LOITER
+        # the compiled L1 and TECS steps, called directly (l1_track / tecs are their typed faces)
+        p = self.l1
         if sp.kind == "track":
-            lat = l1_track(sp.prev_e, sp.prev_n, sp.next_e, sp.next_n, s.east_m, s.north_m,
-                           s.vel_e_mps, s.vel_n_mps, self.l1)
+            _, bank, self.crosstrack_m, _ = _l1_track(sp.prev_e, sp.prev_n, sp.next_e, sp.next_n, s.east_m,
+                                                      s.north_m, s.vel_e_mps, s.vel_n_mps, p.period_s, p.damping,
+                                                      p.bank_max_rad)
         else:
-            lat = l1_loiter(sp.next_e, sp.next_n, sp.radius_m, sp.direction, s.east_m, s.north_m,
-                            s.vel_e_mps, s.vel_n_mps, self.l1)
-        self.crosstrack_m = lat.crosstrack_m
-        out = self._tecs_step(sp.alt_m, s, dt_s, shaped=True)
-        lim = self.limits
-        bank = max(-lim.bank_max_rad, min(lim.bank_max_rad, lat.bank_rad))
-        return AttitudeSetpoint(bank, out.pitch_rad, out.throttle), reached
+            _, bank, self.crosstrack_m, _ = _l1_loiter(sp.next_e, sp.next_n, sp.radius_m, float(sp.direction),
+                                                       s.east_m, s.north_m, s.vel_e_mps, s.vel_n_mps, p.period_s,
+                                                       p.damping, p.bank_max_rad, p.loiter_tau_s)
+        thr, pitch = self._tecs_step(sp.alt_m, s, dt_s, shaped=True)
+        lim = self.limits.bank_max_rad
+        return AttitudeSetpoint(max(-lim, min(lim, bank)), pitch, thr), reached
 
-    def _tecs_step(self, alt_sp_m: float, s: NavState, dt_s: float, shaped: bool = False):
+    def _tecs_step(self, alt_sp_m: float, s: NavState, dt_s: float, shaped: bool = False) -> tuple[float, float]:
+        """(throttle, pitch) from one TECS step towards alt_sp_m and the airspeed setpoint."""
         v = s.airspeed_mps
         if self._v_prev is not None and dt_s > 0:
             a = min(1.0, dt_s / 0.5)  # 0.5 s low-pass on the differentiated airspeed
@@ -160,9 +163,12 @@ class Autopilot:
             v_ref, vdot_ff, _ = self.speed_shaper.update(self.airspeed_mps, s.t_s)
         else:
             h_ref, hdot_ff, v_ref, vdot_ff = alt_sp_m, 0.0, self.airspeed_mps, 0.0
-        out, self._tecs = tecs(h_ref, v_ref, s.alt_m, s.climb_mps, v, self._vdot, s.roll_rad, dt_s, self._tecs,
-                               self._tecs_arr, hdot_ff, vdot_ff)
-        return out
+        st = self._tecs
+        thr, pitch, _, _, i_thr, i_pitch = _tecs(float(h_ref), float(v_ref), s.alt_m, s.climb_mps, v, self._vdot,
+                                                 s.roll_rad, dt_s, st.i_thr, st.i_pitch, self._tecs_arr,
+                                                 float(hdot_ff), float(vdot_ff))
+        self._tecs = TecsState(i_thr, i_pitch)
+        return thr, pitch
 
     def _climb_out(self, s: NavState, dt_s: float) -> AttitudeSetpoint:
         e0, n0, hdg = self._takeoff
@@ -171,9 +177,9 @@ class Autopilot:
         self.setpoint = NavSetpoint("track", e0, n0, e0 + TAKEOFF_LINE_M * math.sin(hdg),
                                     n0 + TAKEOFF_LINE_M * math.cos(hdg), self.altitude_m)
         self.crosstrack_m = lat.crosstrack_m
-        out = self._tecs_step(self.altitude_m, s, dt_s)
+        _, pitch = self._tecs_step(self.altitude_m, s, dt_s)
         bank = max(-TAKEOFF_BANK_MAX_RAD, min(TAKEOFF_BANK_MAX_RAD, lat.bank_rad))
-        return AttitudeSetpoint(bank, out.pitch_rad, self.tecs_params.thr_max)
+        return AttitudeSetpoint(bank, pitch, self.tecs_params.thr_max)
 
 
 __all__ = ["Autopilot", "NavState"]

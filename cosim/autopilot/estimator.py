@@ -39,6 +39,9 @@ back to the full filterpy recursion until it converges again.
 
 Noise: standard normals are drawn from the Generator in blocks of NOISE_BLOCK and consumed in order, so
 the same seed gives the same flight.
+
+Speed: the per-tick sensor models and dead reckoning (`_imu_tick`) and the steady-gain fix (`_steady_fix`)
+are compiled with numba; filterpy runs the fixes until the gain has converged.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from cosim.autopilot import NavState
 
@@ -54,6 +58,7 @@ STEADY_RTOL = 1e-9  # relative change of P between fixes below which the gain is
 NOISE_BLOCK = 4096
 
 
+@njit(cache=True)
 def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
     """C_nb = Rz(psi) Ry(theta) Rx(phi): body (forward, right, down) to north/east/down, as row tuples."""
     cf, sf = math.cos(roll_rad), math.sin(roll_rad)
@@ -64,6 +69,7 @@ def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[tupl
             (-st, sf * ct, cf * ct))
 
 
+@njit(cache=True)
 def accel_enu_from_specific_force(f_body, roll_rad: float, pitch_rad: float,
                                   yaw_rad: float) -> tuple[float, float, float]:
     """Kinematic acceleration (east, north, up) from the body specific force: a_ned = C_nb f_b + (0, 0, g)."""
@@ -82,6 +88,62 @@ def specific_force_from_accel_enu(a_enu, roll_rad: float, pitch_rad: float,
     ae, an, au = a_enu
     v = (an, ae, -au - G)
     return tuple(c[0][i] * v[0] + c[1][i] * v[1] + c[2][i] * v[2] for i in range(3))
+
+
+@njit(cache=True)
+def _imu_tick(z, i, roll, pitch, yaw, alt_m, airspeed_mps, f0, f1, f2, bias, sig, x, u_prev, u_sum, acc, dt,
+              integrate):
+    """One tick of the sensor models and the dead reckoning (compiled: it runs every guidance tick).
+
+    z[i:i+8] are the tick's standard normals: AHRS roll, pitch, yaw, accelerometer x, y, z, barometer,
+    pitot; sig = (baro, airspeed, attitude, accel) sigmas. With `integrate`, x (e, n, h, ve, vn, vh) moves
+    by the trapezoid of the previous and this tick's acceleration, which is also summed into u_sum, and
+    the barometer into acc = (sum, count). Returns the estimate, the pitot airspeed and the AHRS attitude.
+    """
+    sb, sas, satt, sacc = sig[0], sig[1], sig[2], sig[3]
+    r = roll + satt * z[i]
+    p = pitch + satt * z[i + 1]
+    y = yaw + satt * z[i + 2]
+    u = accel_enu_from_specific_force((f0 + bias[0] + sacc * z[i + 3], f1 + bias[1] + sacc * z[i + 4],
+                                       f2 + bias[2] + sacc * z[i + 5]), r, p, y)
+    for k in range(3):
+        if integrate:
+            a = 0.5 * (u[k] + u_prev[k])
+            x[k] += x[k + 3] * dt + 0.5 * a * dt * dt
+            x[k + 3] += a * dt
+            u_sum[k] += a
+        u_prev[k] = u[k]
+    if integrate:
+        acc[0] += alt_m + sb * z[i + 6]
+        acc[1] += 1.0
+    return x[0], x[1], x[2], x[3], x[4], x[5], airspeed_mps + sas * z[i + 7], r, p, y
+
+
+@njit(cache=True)
+def _steady_fix(x_post, x, K, z, i, true_x, sig_gps, u_sum, acc, t):
+    """A fix with the frozen gain K (6 x 7): predict x_post over the interval t with the interval's mean
+    acceleration, update with the GPS fix (true_x (e, n, h, ve, vn, vh) plus sig_gps (pos, alt, vel) times
+    the normals z[i:i+6]) and the mean barometer height, restart the dead reckoning x from the posterior
+    and clear the interval's sums."""
+    n = acc[1]
+    pred = np.empty(6)
+    for k in range(3):
+        u = u_sum[k] / n
+        pred[k] = x_post[k] + x_post[k + 3] * t + 0.5 * u * t * t
+        pred[k + 3] = x_post[k + 3] + u * t
+    y = np.empty(7)
+    for k in range(6):
+        sigma = sig_gps[0] if k < 2 else (sig_gps[1] if k == 2 else sig_gps[2])
+        y[k] = true_x[k] + sigma * z[i + k] - pred[k]
+    y[6] = acc[0] / n - pred[2]
+    for r in range(6):
+        v = pred[r]
+        for c in range(7):
+            v += K[r, c] * y[c]
+        x_post[r] = v
+        x[r] = v
+    u_sum[:] = 0.0
+    acc[:] = 0.0
 
 
 class Truth:
@@ -126,30 +188,38 @@ class GpsImuKalman:
         self._fix_R[:6, :6] = kf.R
         self._baro_var_m2 = baro_sigma_m ** 2
         self._next_gps_s = 0.0
-        self._u_prev: tuple[float, float, float] | None = None
         self._init = False
         self._q_sigma = process_sigma_mps2
         self._F_dt = -1.0
-        self._K_ss: list | None = None  # the steady-state gain (rows), once the covariance has converged
+        self._K_ss: np.ndarray | None = None  # the steady-state gain, once the covariance has converged
         self.steady_rtol = STEADY_RTOL  # 0 keeps the full filterpy recursion at every fix
         self.full_updates = 0  # fixes that ran filterpy's predict and update (the rest used the steady gain)
-        self._z: list[float] = []
+        self._z = np.empty(0)
         self._zi = 0
+        self._sig_gps = (gps_pos_sigma_m, gps_alt_sigma_m, gps_vel_sigma_mps)
+        self._sig_tick = np.array([baro_sigma_m, airspeed_sigma_mps, attitude_sigma_rad, accel_noise_mps2])
+        self._bias = np.array(self.accel_bias_mps2)
+        self._x = np.zeros(6)  # the dead-reckoned estimate between fixes
+        self.x_post = np.zeros(6)  # the filter's posterior at the last fix
+        self._u_prev = np.zeros(3)
+        self._u_sum = np.zeros(3)  # the interval's summed tick accelerations
+        self._acc = np.zeros(2)  # the interval's barometer sum and tick count
 
-    def _normals(self, k: int) -> list[float]:
-        """The next k standard normals of this filter's stream (drawn NOISE_BLOCK at a time)."""
+    def _take(self, k: int) -> int:
+        """Index of the next k standard normals of this filter's stream in self._z (drawn NOISE_BLOCK at a
+        time)."""
         i = self._zi
         if i + k > len(self._z):
-            self._z = self.rng.standard_normal(NOISE_BLOCK).tolist()
+            self._z = self.rng.standard_normal(NOISE_BLOCK)
             i = 0
         self._zi = i + k
-        return self._z[i:i + k]
+        return i
 
-    def _gps(self, true: NavState) -> list[float]:
-        sp, sa, sv = self.sig[:3]
-        z = self._normals(6)
-        return [true.east_m + sp * z[0], true.north_m + sp * z[1], true.alt_m + sa * z[2],
-                true.vel_e_mps + sv * z[3], true.vel_n_mps + sv * z[4], true.climb_mps + sv * z[5]]
+    def _gps(self, true: NavState) -> np.ndarray:
+        """A GPS fix (e, n, h, ve, vn, vh) of the true state."""
+        sp, sa, sv = self._sig_gps
+        i = self._take(6)
+        return np.array(true[1:7]) + np.array([sp, sp, sa, sv, sv, sv]) * self._z[i:i + 6]
 
     def update(self, true: NavState, imu_body_mps2) -> NavState:
         """One guidance tick: the true state (for the GPS, baro, AHRS and pitot models) and the true body
@@ -161,44 +231,27 @@ class GpsImuKalman:
         predicts over the fix interval with the interval's mean acceleration (the same kinematics) before
         the updates; the barometer samples of the interval are averaged into one update (sigma / sqrt(k)).
         """
-        kf = self.kf
-        sb, sas, satt, sacc = self.sig[3:]
-        z = self._normals(8)  # AHRS (3), accelerometer (3), barometer, pitot
-        roll = true.roll_rad + satt * z[0]
-        pitch = true.pitch_rad + satt * z[1]
-        yaw = true.yaw_rad + satt * z[2]
-        b = self.accel_bias_mps2
-        f_m = (imu_body_mps2[0] + b[0] + sacc * z[3], imu_body_mps2[1] + b[1] + sacc * z[4],
-               imu_body_mps2[2] + b[2] + sacc * z[5])
-        u = accel_enu_from_specific_force(f_m, roll, pitch, yaw)
-        baro = true.alt_m + sb * z[6]
-        if not self._init:
-            kf.x = np.array(self._gps(true))
+        i = self._take(8)  # AHRS (3), accelerometer (3), barometer, pitot
+        first = not self._init
+        e, n, h, ve, vn, vh, v_air, roll, pitch, yaw = _imu_tick(
+            self._z, i, true.roll_rad, true.pitch_rad, true.yaw_rad, true.alt_m, true.airspeed_mps,
+            imu_body_mps2[0], imu_body_mps2[1], imu_body_mps2[2], self._bias, self._sig_tick, self._x,
+            self._u_prev, self._u_sum, self._acc, self.dt_s, not first)
+        if first:
+            self.kf.x = self._gps(true)
             self._init = True
             self._next_gps_s = true.t_s + self.gps_period_s
-            self.x_post = kf.x.tolist()  # the filter's posterior (kf.x is refreshed from it at a full update)
-            self._x = list(self.x_post)  # the dead-reckoned estimate between fixes
-            self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
-        else:
-            up, dt = self._u_prev, self.dt_s
-            x = self._x
-            for i in range(3):
-                a = 0.5 * (u[i] + up[i])
-                x[i] += x[i + 3] * dt + 0.5 * a * dt * dt
-                x[i + 3] += a * dt
-                self._u_sum[i] += a
-            self._baro_sum += baro
-            self._n += 1
-            if true.t_s >= self._next_gps_s - 1e-9:
-                self._next_gps_s += self.gps_period_s
-                self._fix(true)
-        self._u_prev = u
-        x = self._x
-        return NavState(true.t_s, x[0], x[1], x[2], x[3], x[4], x[5],
-                        true.airspeed_mps + sas * z[7], roll, pitch, yaw)
+            self.x_post[:] = self.kf.x
+            self._x[:] = self.kf.x
+            e, n, h, ve, vn, vh = self._x.tolist()
+        elif true.t_s >= self._next_gps_s - 1e-9:
+            self._next_gps_s += self.gps_period_s
+            self._fix(true)
+            e, n, h, ve, vn, vh = self._x.tolist()
+        return NavState(true.t_s, e, n, h, ve, vn, vh, v_air, roll, pitch, yaw)
 
     def _fix(self, true: NavState) -> None:
-        kf, n = self.kf, self._n
+        kf, n = self.kf, int(self._acc[1])
         t_int = n * self.dt_s
         if self._F_dt != t_int:  # the fix interval in ticks is constant unless the rates do not divide
             i3 = np.eye(3)
@@ -208,30 +261,23 @@ class GpsImuKalman:
             self._F_dt = t_int
             self._K_ss = None
         if self._K_ss is not None:
-            # x = F x + B u (F, B of the fix interval T), then x += K (z - H x), in plain floats: on
-            # six states numpy's per-call cost is most of the work
-            t, x, g = t_int, self.x_post, self._gps(true)
-            u = [a / n for a in self._u_sum]
-            pred = [x[i] + x[i + 3] * t + 0.5 * u[i] * t * t for i in range(3)] + [x[i + 3] + u[i] * t
-                                                                                for i in range(3)]
-            y = [g[i] - pred[i] for i in range(6)]
-            y.append(self._baro_sum / n - pred[2])
-            self.x_post = [p + sum(k * e for k, e in zip(row, y)) for p, row in zip(pred, self._K_ss)]
-            self._x = list(self.x_post)
-        else:
-            u_mean = np.array(self._u_sum) / n
-            z = np.array(self._gps(true) + [self._baro_sum / n])
-            kf.x = np.array(self.x_post)
-            p_before = kf.P.copy()
-            kf.predict(u=u_mean, B=self._B, F=self._F, Q=self._Q)
-            self._fix_R[6, 6] = self._baro_var_m2 / n
-            kf.update(z, R=self._fix_R, H=self._fix_H)
-            self.full_updates += 1
-            if np.abs(kf.P - p_before).max() <= self.steady_rtol * np.abs(kf.P).max():
-                self._K_ss = kf.K.tolist()
-            self.x_post = kf.x.tolist()
-            self._x = list(self.x_post)
-        self._u_sum, self._baro_sum, self._n = [0.0, 0.0, 0.0], 0.0, 0
+            i = self._take(6)  # first: drawing a new block replaces self._z
+            _steady_fix(self.x_post, self._x, self._K_ss, self._z, i, true[1:7], self._sig_gps, self._u_sum,
+                        self._acc, t_int)
+            return
+        z = np.append(self._gps(true), self._acc[0] / n)
+        kf.x = self.x_post.copy()
+        p_before = kf.P.copy()
+        kf.predict(u=self._u_sum / n, B=self._B, F=self._F, Q=self._Q)
+        self._fix_R[6, 6] = self._baro_var_m2 / n
+        kf.update(z, R=self._fix_R, H=self._fix_H)
+        self.full_updates += 1
+        if np.abs(kf.P - p_before).max() <= self.steady_rtol * np.abs(kf.P).max():
+            self._K_ss = kf.K.copy()
+        self.x_post[:] = kf.x
+        self._x[:] = kf.x
+        self._u_sum[:] = 0.0
+        self._acc[:] = 0.0
 
 
 def make(name: str, rng: np.random.Generator | None, dt_s: float):

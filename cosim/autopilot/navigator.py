@@ -126,6 +126,8 @@ class Navigator:
             dist = math.hypot(pos_e - wp.east_m, pos_n - wp.north_m)
             if wp.acceptance_m is not None:
                 radius = float(wp.acceptance_m)
+            elif dist > max(5.0, self.wp_radius_m):  # beyond any turn distance: skip working it out
+                radius = 0.0
             elif self.index + 1 < len(self.waypoints):
                 nxt = self.waypoints[self.index + 1]
                 a_in = math.atan2(wp.east_m - self.prev[0], wp.north_m - self.prev[1])
