@@ -13,6 +13,7 @@ drift is a deterministic function of the scenario and seed.
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import json
 import logging
@@ -151,25 +152,39 @@ class DriftResult:
     def n_targets(self) -> int:
         return len(self.east_m)
 
-    def _bracket(self, t_s: float) -> tuple[int, float]:
-        t = self.times_s
+    def bracket(self, t_s: float) -> tuple[int, float]:
+        """(i, frac): t_s is frac of the way from output i to output i + 1, clamped to the drift span.
+
+        On a list of the float64 output times (a Python float is a float64, so the arithmetic is numpy's
+        on the array), kept per times_s array, which is never changed in place: this runs several times
+        per sensor frame, where numpy's per-call cost would be most of it."""
+        cache = self.__dict__.get("_times_cache")
+        if cache is None or cache[0] is not self.times_s:
+            cache = self.__dict__["_times_cache"] = (self.times_s, np.asarray(self.times_s, dtype=float).tolist())
+        t = cache[1]
+        t_s = float(t_s)  # widened exactly, as numpy does against float64 times
         if t_s <= t[0]:
             return 0, 0.0
         if t_s >= t[-1]:
             return len(t) - 2, 1.0
-        i = int(np.searchsorted(t, t_s, side="right")) - 1
-        return i, float((t_s - t[i]) / (t[i + 1] - t[i]))
+        i = bisect.bisect_right(t, t_s) - 1
+        return i, (t_s - t[i]) / (t[i + 1] - t[i])
+
+    def rows(self, k: int, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(east0, north0, east1, north1): target k's belief particles at outputs i and i + 1 (views).
+        Between them `positions` is p0 + frac (p1 - p0) formed in the rows' dtype, frac from `bracket`."""
+        return self.east_m[k][i], self.north_m[k][i], self.east_m[k][i + 1], self.north_m[k][i + 1]
 
     def positions(self, k: int, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(east_m, north_m) of target k's belief particles at time t_s (clamped to the drift span)."""
-        i, a = self._bracket(t_s)
+        i, a = self.bracket(t_s)
         e, n = self.east_m[k], self.north_m[k]
         if a == 0.0:
             return e[i].astype(float), n[i].astype(float)
         return e[i] + a * (e[i + 1] - e[i]), n[i] + a * (n[i + 1] - n[i])
 
     def truth(self, k: int, t_s: float) -> tuple[float, float]:
-        i, a = self._bracket(t_s)
+        i, a = self.bracket(t_s)
         e, n = self.truth_east_m[k], self.truth_north_m[k]
         return float(e[i] + a * (e[i + 1] - e[i])), float(n[i] + a * (n[i + 1] - n[i]))
 

@@ -4,14 +4,22 @@ A footprint is the patch of sea one sensor frame sees, in the local frame. The g
 footprint is its cell (an axis-aligned square); attitude-true footprints of the flying models are
 polygons. Detection is cookie-cutter: inside the footprint a present target is detected with
 POD = 1 - miss probability, outside never.
+
+The attitude-true footprints are on the co-simulation's per-frame path (two frames a second for hours,
+each tested against every unfound target's 10,000 particles), so their geometry and the containment test
+are compiled (numba, cached on disk) with the same arithmetic, in the same order, as the plain float
+definitions, and a `TiledCloud` lets a frame read only the particles that can be near the footprint.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 
 def nadir_footprint_side_m(altitude_m: float, fov_deg: float) -> float:
@@ -73,6 +81,15 @@ MOUNTINGS = ("strapdown", "gimbal")
 _RANGE_POLYGON_SIDES = 64  # range limit of a degraded frame: an inscribed 64-gon, at most 0.12 % short of R
 
 
+def _dcm_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[list[float]]:
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
+    cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
+    return [[ct * cp, sr * st * cp - cr * sp, cr * st * cp + sr * sp],
+            [ct * sp, sr * st * sp + cr * cp, cr * st * sp - sr * cp],
+            [-st, sr * ct, cr * ct]]
+
+
 def dcm_body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
     """Direction cosine matrix C_nb taking body-frame vectors to NED, aerospace Z-Y-X Euler angles.
 
@@ -84,12 +101,7 @@ def dcm_body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.nda
     with r = roll, t = pitch, p = yaw (heading, clockwise from north). Body x forward, y right, z down:
     positive roll is right wing down, positive pitch nose up.
     """
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
-    cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([[ct * cp, sr * st * cp - cr * sp, cr * st * cp + sr * sp],
-                     [ct * sp, sr * st * sp + cr * cp, cr * st * sp - sr * cp],
-                     [-st, sr * ct, cr * ct]])
+    return np.array(_dcm_rows(roll_rad, pitch_rad, yaw_rad))
 
 
 def camera_corner_rays_body(hfov_deg: float, vfov_deg: float) -> np.ndarray:
@@ -102,6 +114,14 @@ def camera_corner_rays_body(hfov_deg: float, vfov_deg: float) -> np.ndarray:
     tv = math.tan(math.radians(vfov_deg) / 2.0)
     th = math.tan(math.radians(hfov_deg) / 2.0)
     return np.array([[tv, -th, 1.0], [-tv, -th, 1.0], [-tv, th, 1.0], [tv, th, 1.0]])
+
+
+@functools.lru_cache(maxsize=64)
+def _corner_rays_body(hfov_deg: float, vfov_deg: float) -> np.ndarray:
+    """`camera_corner_rays_body`, made once per field of view (read-only: it is shared)."""
+    rays = camera_corner_rays_body(hfov_deg, vfov_deg)
+    rays.flags.writeable = False
+    return rays
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,15 +158,16 @@ def _clip_convex(poly: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
     return np.array(out).reshape(-1, 2)
 
 
-def _clip_to_range(d_ned: np.ndarray, alt_m: float, range_m: float) -> np.ndarray:
-    """Ground point (north, east offsets from nadir) of ray `d_ned`, or range_m along its bearing if it
+def _clip_to_range(d_north: float, d_east: float, d_down: float, alt_m: float,
+                   range_m: float) -> tuple[float, float]:
+    """Ground point (north, east offsets from nadir) of ray d (NED), or range_m along its bearing if it
     misses the sea or lands further; straight up has no bearing and gives the nadir."""
-    hor = math.hypot(d_ned[0], d_ned[1])
-    if d_ned[2] > 0.0 and alt_m * hor <= range_m * d_ned[2]:
-        return alt_m * d_ned[:2] / d_ned[2]
+    hor = math.hypot(d_north, d_east)
+    if d_down > 0.0 and alt_m * hor <= range_m * d_down:
+        return alt_m * d_north / d_down, alt_m * d_east / d_down
     if hor == 0.0:
-        return np.zeros(2)
-    return range_m * d_ned[:2] / hor
+        return 0.0, 0.0
+    return range_m * d_north / hor, range_m * d_east / hor
 
 
 def project_footprint(east_m: float, north_m: float, alt_m: float, roll_rad: float, pitch_rad: float,
@@ -179,31 +200,40 @@ def project_footprint(east_m: float, north_m: float, alt_m: float, roll_rad: flo
     """
     if mounting not in MOUNTINGS:
         raise ValueError(f"camera mounting must be one of {', '.join(MOUNTINGS)}; got '{mounting}'")
+    corners, bore, degraded, range_m = _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad,
+                                                hfov_deg, vfov_deg, mounting, max_range_factor)
+    return GroundProjection(corners, np.array(bore), degraded, range_m)
+
+
+def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfov_deg, mounting,
+             max_range_factor, boresight: bool = True) -> tuple[np.ndarray, tuple | None, bool, float]:
+    """`project_footprint`'s work: (corners, boresight (east, north) or None if not asked, degraded,
+    range). It runs once per sensor frame, so the scalar work is plain floats and compiled code; numpy
+    does the ray rotation (one product, the same call as ever, so the corners are bit for bit the same)
+    and the rare degraded clip."""
     pose = (east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad)
     if not all(math.isfinite(v) for v in pose) or alt_m <= 0.0:
         # No sea in view, and no garbage either: an empty footprint leaves the belief untouched.
         finite = math.isfinite(east_m) and math.isfinite(north_m)
-        nadir = np.array([east_m, north_m]) if finite else np.zeros(2)
-        return GroundProjection(np.empty((0, 2)), nadir, True, 0.0)
+        return np.empty((0, 2)), ((east_m, north_m) if finite else (0.0, 0.0)), True, 0.0
     range_m = max_range_factor * alt_m
     if mounting == "gimbal":
         roll_rad = pitch_rad = 0.0
-    c_nb = dcm_body_to_ned(roll_rad, pitch_rad, yaw_rad)
-    rays = camera_corner_rays_body(hfov_deg, vfov_deg) @ c_nb.T  # rows: corner rays in NED
-    down = rays[:, 2]
+    rows = _dcm_rows(roll_rad, pitch_rad, yaw_rad)
+    c_nb = np.array(rows)
+    rays = _corner_rays_body(hfov_deg, vfov_deg) @ c_nb.T  # rows: corner rays in NED
     horizontal = np.hypot(rays[:, 0], rays[:, 1])
-    # Compare h |d_hor| <= R d_down rather than dividing, so a ray at the horizon never makes an infinity.
-    hits = (down > 0.0) & (alt_m * horizontal <= range_m * down)
-    b = c_nb[:, 2]  # the optical axis is body z
-    bore_ne = _clip_to_range(b, alt_m, range_m)
-    boresight_en = np.array([east_m + bore_ne[1], north_m + bore_ne[0]])
-    if hits.all():
-        ne = alt_m * rays[:, :2] / down[:, None]
-        corners = np.column_stack([east_m + ne[:, 1], north_m + ne[:, 0]])
-        return GroundProjection(corners, boresight_en, False, range_m)
+    bore = None
+    if boresight:  # the optical axis is body z
+        bore_n, bore_e = _clip_to_range(rows[0][2], rows[1][2], rows[2][2], alt_m, range_m)
+        bore = (east_m + bore_e, north_m + bore_n)
+    corners, hit = _ray_corners(rays, horizontal, float(east_m), float(north_m), float(alt_m), float(range_m))
+    if hit:
+        return corners, bore, False, range_m
     # Degraded: the range polygon (east, north offsets from nadir) cut by the pyramid's four side planes.
     # A ground point g = nadir + (de, dn) seen from p = nadir + (0, 0, -h) lies inside side i when
     # n_i . (dn, de, h) >= 0; with fov < 180 deg the four half-spaces bound just the forward nappe.
+    b = c_nb[:, 2]
     angles = np.arange(_RANGE_POLYGON_SIDES) * (2.0 * math.pi / _RANGE_POLYGON_SIDES)
     region = np.column_stack([range_m * np.cos(angles), range_m * np.sin(angles)])
     for i in range(4):
@@ -213,7 +243,55 @@ def project_footprint(east_m: float, north_m: float, alt_m: float, roll_rad: flo
         region = _clip_convex(region, n_i[1], n_i[0], n_i[2] * alt_m)
     if len(region) < 3:
         region = np.empty((0, 2))
-    return GroundProjection(region + [east_m, north_m], boresight_en, True, range_m)
+    return region + [east_m, north_m], bore, True, range_m
+
+
+@njit(cache=True)
+def _ray_corners(rays, horizontal, east_m, north_m, alt_m, range_m):
+    """Where the four rays (rows north, east, down) meet the sea, rows (east, north), and whether all of
+    them do within range. Compares h |d_hor| <= R d_down rather than dividing, so a ray at the horizon
+    never makes an infinity."""
+    out = np.empty((4, 2))
+    for i in range(4):
+        dn, de, dd = rays[i, 0], rays[i, 1], rays[i, 2]
+        if not (dd > 0.0 and alt_m * horizontal[i] <= range_m * dd):
+            return out, False
+        out[i, 0] = east_m + alt_m * de / dd
+        out[i, 1] = north_m + alt_m * dn / dd
+    return out, True
+
+
+@njit(cache=True)
+def _hull(p):
+    """Andrew's monotone chain on rows (east, north): the hull, counter-clockwise, collinear points
+    dropped. Sort by (east, north) (stable, so of equal points the first is kept), build the lower and
+    upper chains keeping only left turns (cross product > 0). O(n log n)."""
+    order = np.argsort(p[:, 1], kind="mergesort")
+    order = order[np.argsort(p[order, 0], kind="mergesort")]
+    q = np.empty_like(p)
+    m = 0
+    for i in order:
+        if m == 0 or p[i, 0] != q[m - 1, 0] or p[i, 1] != q[m - 1, 1]:
+            q[m] = p[i]
+            m += 1
+    if m < 3:
+        return q[:m].copy()
+    chain = np.empty((2 * m, 2))
+    c = 0
+    for sweep in range(2):  # lower chain left to right, then upper chain right to left
+        start = c
+        for r in range(m):
+            i = r if sweep == 0 else m - 1 - r
+            x, y = q[i, 0], q[i, 1]
+            while c - start >= 2:
+                ox, oy, ax, ay = chain[c - 2, 0], chain[c - 2, 1], chain[c - 1, 0], chain[c - 1, 1]
+                if (ax - ox) * (y - oy) - (ay - oy) * (x - ox) > 0.0:
+                    break
+                c -= 1
+            chain[c, 0], chain[c, 1] = x, y
+            c += 1
+        c -= 1  # each chain's last point starts the other
+    return chain[:c].copy()
 
 
 def convex_hull_en(points) -> np.ndarray:
@@ -222,74 +300,372 @@ def convex_hull_en(points) -> np.ndarray:
     Andrew's monotone chain: sort by (east, north), build the lower and upper chains keeping only left
     turns (cross product > 0). O(n log n); n is at most a few dozen here.
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
     if len(pts) == 0:
         return np.empty((0, 2))
-    p = sorted(set(map(tuple, pts.tolist())))  # lexicographic, duplicates removed (10x np.unique here)
-    if len(p) < 3:
-        return np.array(p)
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for q in p:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0.0:
-            lower.pop()
-        lower.append(q)
-    upper: list = []
-    for q in reversed(p):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0.0:
-            upper.pop()
-        upper.append(q)
-    return np.array(lower[:-1] + upper[:-1])
+    return _hull(pts)
 
 
-class PolygonFootprint:
+# --- Convex polygons for the compiled test ---------------------------------------------------------
+#
+# A convex footprint is handed to the kernels as one float64 array: its bounding box (east lo, east hi,
+# north lo, north hi), then (nx, ny, c) per edge with n the inward edge normal, so the open interior is
+# lo < p < hi and nx e + ny n > c for every edge. A footprint without area has the empty box
+# (+inf, -inf, +inf, -inf). A NewCoverage appends its previous footprint's array after `split`: inside the
+# first, not inside the second. The arithmetic is the same expressions, in the same order, as the plain
+# float and numpy code it replaced (numba fuses no multiply-adds without fastmath), so the footprints and
+# the sets inside are bit for bit the same.
+
+@njit(cache=True)
+def _polygon_setup(v):
+    """A convex polygon's vertices counter-clockwise (a copy of rows v, reversed if they ran clockwise),
+    twice its area, its kernel array (above) and whether it is convex (every turn left, to 1e-9 of the
+    longest edge squared)."""
+    k = v.shape[0]
+    area2 = 0.0
+    if k >= 3:
+        # shoelace about a vertex: no cancellation 20 km from the origin
+        x0, y0 = v[0, 0], v[0, 1]
+        for i in range(k):
+            j = i + 1 if i + 1 < k else 0
+            area2 += (v[i, 0] - x0) * (v[j, 1] - y0) - (v[j, 0] - x0) * (v[i, 1] - y0)
+    w = np.empty_like(v)
+    if area2 < 0.0:  # make it counter-clockwise so the inward normal is the left normal
+        for i in range(k):
+            w[i] = v[k - 1 - i]
+        area2 = -area2
+    else:
+        w[:] = v
+    d = np.empty_like(w)
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        d[i, 0], d[i, 1] = w[j, 0] - w[i, 0], w[j, 1] - w[i, 1]
+    convex = True
+    if k >= 3:
+        big = 0.0
+        for i in range(k):
+            big = max(big, abs(d[i, 0]), abs(d[i, 1]))
+        tol = -1e-9 * (big * big)
+        for i in range(k):
+            j = i + 1 if i + 1 < k else 0
+            if d[i, 0] * d[j, 1] - d[i, 1] * d[j, 0] < tol:
+                convex = False
+    if area2 / 2.0 > 0.0:
+        g = np.empty(4 + 3 * k)
+        g[0], g[1], g[2], g[3] = w[:, 0].min(), w[:, 0].max(), w[:, 1].min(), w[:, 1].max()
+        for i in range(k):
+            # inward (left) normal of the edge and its offset: inside <=> nx e + ny n > c
+            g[4 + 3 * i] = -d[i, 1]
+            g[5 + 3 * i] = d[i, 0]
+            g[6 + 3 * i] = -d[i, 1] * w[i, 0] + d[i, 0] * w[i, 1]
+    else:
+        g = np.array([np.inf, -np.inf, np.inf, -np.inf])
+    return w, area2, g, convex
+
+
+@njit(cache=True)
+def _coverage_geometry(before, now):
+    """One frame's NewCoverage in one call: the hull of both frames' corners and the previous footprint,
+    each as `_polygon_setup`, and the NewCoverage's kernel array and split."""
+    hull = _hull(np.concatenate((before, now)))
+    hv, ha2, hg, h_convex = _polygon_setup(hull)
+    pv, pa2, pg, p_convex = _polygon_setup(before)
+    # a previous footprint without area contains nothing, so it takes nothing away
+    g = np.concatenate((hg, pg)) if pa2 / 2.0 > 0.0 else hg.copy()
+    return hv, ha2, hg, pv, pa2, pg, g, hg.shape[0], h_convex and p_convex
+
+
+_NOT_CONVEX = "PolygonFootprint needs a convex polygon; take convex_hull_en(corners) if the hull is what is meant"
+
+
+# --- The containment test, compiled ------------------------------------------------------------------
+
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+@njit(cache=True, inline="always")
+def _mark_convex(e, n, g, lo, hi, flag):
+    """flag[q] = whether (e[q], n[q]) is in the open interior of the polygon g[lo:hi]. Edge by edge over
+    all the points, every comparison made: the loops vectorise, and near a footprint a point is inside
+    about as often as not, where a branch per comparison would mispredict."""
+    lo_e, hi_e, lo_n, hi_n = g[lo], g[lo + 1], g[lo + 2], g[lo + 3]
+    for q in range(e.shape[0]):
+        flag[q] = (e[q] > lo_e) & (e[q] < hi_e) & (n[q] > lo_n) & (n[q] < hi_n)
+    for i in range(lo + 4, hi, 3):
+        nx, ny, c = g[i], g[i + 1], g[i + 2]
+        for q in range(e.shape[0]):
+            flag[q] &= e[q] * nx + n[q] * ny > c
+
+
+@njit(cache=True)
+def _inside(e, n, g, split):
+    """The test: whether each (e[q], n[q]) (float64) is in the first polygon of `g` and not in the
+    second, if there is one; uint8 flags."""
+    inside = np.empty(e.shape[0], np.uint8)
+    _mark_convex(e, n, g, 0, split, inside)
+    if split < g.shape[0]:
+        before = np.empty(e.shape[0], np.uint8)
+        _mark_convex(e, n, g, split, g.shape[0], before)
+        for q in range(e.shape[0]):
+            inside[q] &= 1 - before[q]
+    return inside
+
+
+@njit(cache=True)
+def _point_inside(e, n, g, split):
+    pt_e, pt_n = np.empty(1), np.empty(1)
+    pt_e[0], pt_n[0] = e, n
+    return _inside(pt_e, pt_n, g, split)[0] == 1
+
+
+@njit(cache=True, inline="always")
+def _prefilter_box(g, rows):
+    """The footprint's box widened by a relative 1e-6 (more than float32's rounding) and rounded to the
+    rows' precision, so comparing positions in that precision keeps every particle the float64 box keeps."""
+    real = rows.dtype.type
+    return (real(g[0] - 1e-6 * abs(g[0]) - 1e-30), real(g[1] + 1e-6 * abs(g[1]) + 1e-30),
+            real(g[2] - 1e-6 * abs(g[2]) - 1e-30), real(g[3] + 1e-6 * abs(g[3]) + 1e-30))
+
+
+@njit(cache=True, inline="always")
+def _inside_of(e0, n0, e1, n1, f, candidates, count, g, split):
+    """The exact stage: those of the first `count` candidates (indices into the rows) inside at f, in
+    the candidates' order."""
+    e, n = np.empty(count), np.empty(count)
+    for q in range(count):
+        j = candidates[q]
+        e[q] = np.float64(e0[j] + f * (e1[j] - e0[j]))
+        n[q] = np.float64(n0[j] + f * (n1[j] - n0[j]))
+    inside = _inside(e, n, g, split)
+    out = np.empty(count, np.int64)
+    m = 0
+    for q in range(count):
+        out[m] = candidates[q]
+        m += inside[q]
+    return out[:m]
+
+
+@njit(cache=True)
+def _indices_inside(e0, n0, e1, n1, frac, g, split):
+    """Indices j with p_j = p0_j + frac (p1_j - p0_j) inside (`_inside`), ascending.
+
+    The positions are formed in the arrays' precision (frac rounded to it, as numpy forms
+    `e0 + frac * (e1 - e0)` for a Python float frac), then widened to float64 for the test. A box pass in
+    the arrays' precision (`_prefilter_box`) rejects nearly every particle of a cloud much larger than the
+    footprint and vectorises; its candidates, gathered eight flags at a time, take the exact test.
+    """
+    count = e0.shape[0]
+    if not g[0] < g[1]:  # the empty box: nothing is inside
+        return np.empty(0, np.int64)
+    real = e0.dtype.type
+    f = real(frac)
+    lo_e, hi_e, lo_n, hi_n = _prefilter_box(g, e0)
+    words = (count + 7) // 8
+    box = np.zeros(8 * words, np.uint8)
+    for j in range(count):
+        e = e0[j] + f * (e1[j] - e0[j])
+        n = n0[j] + f * (n1[j] - n0[j])
+        box[j] = (e >= lo_e) & (e <= hi_e) & (n >= lo_n) & (n <= hi_n)
+    flags8 = box.view(np.uint64)
+    candidates = np.empty(count + 8, np.int64)  # + 8: every particle of an eight is written, the boxed kept
+    c = 0
+    for w in range(words):
+        if flags8[w]:
+            for j in range(8 * w, 8 * w + 8):
+                candidates[c] = j
+                c += box[j]
+    return _inside_of(e0, n0, e1, n1, f, candidates, c, g, split)
+
+
+# --- A drifting cloud in tiles -------------------------------------------------------------------------
+#
+# A 100 m footprint over a cloud of 10,000 particles a few km wide sees a handful of them, yet a pass
+# over the cloud reads every position. Between two drift outputs a particle moves on a line, p(f) =
+# p0 + f (p1 - p0), and that arithmetic is monotone in f even rounded (each rounding is monotone), so for
+# f in [f_s, f_s+1] the computed p(f) lies between the computed p(f_s) and p(f_s+1), exactly. Sorting the
+# particles into spatial tiles and keeping each tile's bounding box over each of S sub-intervals of the
+# drift interval lets a frame test the few tiles whose box meets the footprint's and skip the rest.
+
+_TILE_PARTICLES = 64
+_TILE_SUBINTERVALS = 16  # a power of two, so the sub-interval ends s / S are exact in float32
+
+
+@njit(cache=True)
+def _tile_cloud(e0, n0, e1, n1, per_tile, subintervals):
+    """Tiles of `per_tile` particles: sorted into strips by east at mid-interval, each strip by north;
+    returns (order, starts, boxes [subinterval, tile, (e lo, e hi, n lo, n hi)])."""
+    count = e0.shape[0]
+    real = e0.dtype.type
+    half = real(0.5)
+    mid_e = np.empty(count, e0.dtype)
+    mid_n = np.empty(count, e0.dtype)
+    for j in range(count):
+        mid_e[j] = e0[j] + half * (e1[j] - e0[j])
+        mid_n[j] = n0[j] + half * (n1[j] - n0[j])
+    order = np.argsort(mid_e, kind="mergesort")
+    tiles = (count + per_tile - 1) // per_tile
+    strips = max(1, int(round(math.sqrt(tiles))))
+    strip_len = per_tile * max(1, (tiles + strips - 1) // strips)  # whole tiles: none spans two strips
+    for a in range(0, count, strip_len):
+        b = min(a + strip_len, count)
+        part = order[a:b]
+        order[a:b] = part[np.argsort(mid_n[part], kind="mergesort")]
+    starts = np.empty(tiles + 1, np.int64)
+    for t in range(tiles):
+        starts[t] = t * per_tile
+    starts[tiles] = count
+    boxes = np.empty((subintervals, tiles, 4))
+    for s in range(subintervals):
+        for t in range(tiles):
+            boxes[s, t, 0], boxes[s, t, 1] = np.inf, -np.inf
+            boxes[s, t, 2], boxes[s, t, 3] = np.inf, -np.inf
+    for t in range(tiles):
+        for j in order[starts[t]:starts[t + 1]]:
+            for s in range(subintervals + 1):
+                f = real(s / subintervals)
+                e = np.float64(e0[j] + f * (e1[j] - e0[j]))
+                n = np.float64(n0[j] + f * (n1[j] - n0[j]))
+                for r in (s - 1, s):
+                    if r < 0 or r >= subintervals:
+                        continue
+                    if e != e or n != n:  # not a number: no box holds it, so the tile is always searched
+                        boxes[r, t, 0], boxes[r, t, 1] = -np.inf, np.inf
+                        boxes[r, t, 2], boxes[r, t, 3] = -np.inf, np.inf
+                        continue
+                    boxes[r, t, 0] = min(boxes[r, t, 0], e)
+                    boxes[r, t, 1] = max(boxes[r, t, 1], e)
+                    boxes[r, t, 2] = min(boxes[r, t, 2], n)
+                    boxes[r, t, 3] = max(boxes[r, t, 3], n)
+    return order, starts, boxes
+
+
+@njit(cache=True)
+def _indices_inside_tiled(e0, n0, e1, n1, order, starts, boxes, frac, g, split):
+    """`_indices_inside` over the tiles whose box for frac's sub-interval meets the footprint's box;
+    frac in [0, 1]. e0 .. n1 are in tile order; the indices returned are the original ones, ascending."""
+    if not g[0] < g[1]:
+        return np.empty(0, np.int64)
+    real = e0.dtype.type
+    f = real(frac)
+    if f == 0.0:  # exactly the first output, as DriftResult.positions takes it
+        e1, n1 = e0, n0
+    lo_e, hi_e, lo_n, hi_n = _prefilter_box(g, e0)
+    subintervals = boxes.shape[0]
+    s = min(int(np.float64(f) * subintervals), subintervals - 1)
+    near = np.empty(starts.shape[0] - 1, np.bool_)
+    room = 0
+    for t in range(starts.shape[0] - 1):
+        near[t] = ((boxes[s, t, 1] > g[0]) & (boxes[s, t, 0] < g[1])
+                   & (boxes[s, t, 3] > g[2]) & (boxes[s, t, 2] < g[3]))
+        room += near[t] * (starts[t + 1] - starts[t])
+    if room == 0:  # far from the cloud, or in a gap of it
+        return np.empty(0, np.int64)
+    candidates = np.empty(room, np.int64)
+    c = 0
+    for t in range(starts.shape[0] - 1):
+        if near[t]:
+            for j in range(starts[t], starts[t + 1]):
+                e = e0[j] + f * (e1[j] - e0[j])
+                n = n0[j] + f * (n1[j] - n0[j])
+                candidates[c] = j
+                c += (e >= lo_e) & (e <= hi_e) & (n >= lo_n) & (n <= hi_n)
+    return np.sort(order[_inside_of(e0, n0, e1, n1, f, candidates, c, g, split)])
+
+
+class TiledCloud:
+    """One target's particles over one drift interval (outputs i and i + 1, `DriftResult.rows`), in
+    spatial tiles with a bounding box per tile and sub-interval (see above), for
+    `footprint.indices_inside_tiled`. Made once per interval (a few ms for 10,000 particles); the rows
+    are one float dtype, float32 or float64 (anything else is taken as float64)."""
+
+    def __init__(self, e0, n0, e1, n1):
+        rows = [np.asarray(a) for a in (e0, n0, e1, n1)]
+        if not (rows[0].dtype in _KERNEL_DTYPES and all(a.dtype == rows[0].dtype for a in rows)):
+            rows = [a.astype(float) for a in rows]
+        self.rows = tuple(np.ascontiguousarray(a) for a in rows)
+        self.order, self.starts, self.boxes = _tile_cloud(*self.rows, _TILE_PARTICLES, _TILE_SUBINTERVALS)
+        self.tiled_rows = tuple(a[self.order] for a in self.rows)
+
+
+class _ConvexTest:
+    """The tests of a convex footprint (PolygonFootprint) or of a frame's new coverage (NewCoverage), all
+    through the same compiled test (`_inside`) on `_kernel` = (the footprint's array, split)."""
+
+    _kernel: tuple[np.ndarray, int]
+
+    def contains(self, east_m, north_m):
+        """Boolean mask (the shape of the broadcast inputs) of the points in the open interior."""
+        e, n = np.asarray(east_m, dtype=float), np.asarray(north_m, dtype=float)
+        if e.shape != n.shape:
+            e, n = np.broadcast_arrays(e, n)
+        shape = e.shape
+        e, n = e.ravel(), n.ravel()
+        g, split = self._kernel
+        inside = np.zeros(e.size, dtype=bool)
+        inside[_indices_inside(e, n, e, n, 0.0, g, split)] = True
+        return inside.reshape(shape)
+
+    def contains_point(self, east_m: float, north_m: float) -> bool:
+        """`contains` for one point, as a bool (the truth check of every frame)."""
+        g, split = self._kernel
+        return bool(_point_inside(float(east_m), float(north_m), g, split))
+
+    def indices_inside(self, e0, n0, e1, n1, frac: float) -> np.ndarray:
+        """Indices (ascending) of the particles inside when particle j is at p0_j + frac (p1_j - p0_j).
+
+        With the rows of `DriftResult.rows(k, i)` and frac of `DriftResult.bracket` this is
+        `flatnonzero(contains(*positions))`, bit for bit, without making the positions: one pass over the
+        particles. The rows are 1-d arrays of one float dtype (float32 or float64, the precision the
+        positions are formed in; anything else is taken as float64)."""
+        if not (e0.dtype in _KERNEL_DTYPES and n0.dtype == e0.dtype and e1.dtype == e0.dtype
+                and n1.dtype == e0.dtype):
+            e0, n0, e1, n1 = (np.asarray(a, dtype=float) for a in (e0, n0, e1, n1))
+        if frac == 0.0:  # exactly the first output, as DriftResult.positions takes it
+            e1, n1 = e0, n0
+        g, split = self._kernel
+        return _indices_inside(e0, n0, e1, n1, frac, g, split)
+
+    def indices_inside_tiled(self, cloud: TiledCloud, frac: float) -> np.ndarray:
+        """`indices_inside(*cloud.rows, frac)`, searching only the tiles that can hold a particle inside
+        (the loop's path: a few hundred particles read instead of the cloud)."""
+        if not 0.0 <= frac <= 1.0:  # outside the interval the tiles' boxes say nothing
+            return self.indices_inside(*cloud.rows, frac)
+        g, split = self._kernel
+        return _indices_inside_tiled(*cloud.tiled_rows, cloud.order, cloud.starts, cloud.boxes, frac, g, split)
+
+
+class PolygonFootprint(_ConvexTest):
     """A convex polygon footprint in metres; same interface as `RectFootprint`.
 
     `contains` is the open interior (a point on an edge or vertex is outside, as shapely's `contains`).
-    The test is numpy, not shapely: a bounding-box prefilter, then for the few candidates one half-plane
-    per edge, n_i . p > c_i with n_i the inward edge normal. On 20,000 particles that is 26-100 us
-    (spread 2 km down to 60 m about a 100 m footprint) against 0.46-0.95 ms for shapely.contains_xy on a
-    prepared polygon, 10-18x (benchmarks/bench_sensor.py). Convexity is what makes the half-plane test
-    exact, so a non-convex outline is refused.
+    The test is compiled (numba), not shapely: a bounding-box pass, then for the few candidates one
+    half-plane per edge, n_i . p > c_i with n_i the inward edge normal. On 20,000 points it takes 11-65 us
+    (spread 2 km down to 60 m about a 100 m footprint), 1.5-2.5x less than the numpy formulation it
+    replaced and 15-40x less than shapely.contains_xy on a prepared polygon (benchmarks/bench_sensor.py).
+    Convexity is what makes the half-plane test exact, so a non-convex outline is refused.
     """
 
     def __init__(self, corners, degraded: bool = False):
-        v = np.asarray(corners, dtype=float).reshape(-1, 2)
+        v = np.ascontiguousarray(corners, dtype=float).reshape(-1, 2)
         if not np.isfinite(v).all():
             raise ValueError("footprint corners must be finite")
-        # Plain floats: a footprint has 4-8 vertices (64-odd when degraded), where numpy's per-call cost
-        # would dominate; this runs once per frame.
-        pts = v.tolist()
-        k = len(pts)
-        x0, y0 = pts[0] if k else (0.0, 0.0)
-        # shoelace about a vertex: no cancellation 20 km from the origin
-        area2 = 0.0
-        for i in range(k if k >= 3 else 0):
-            (xa, ya), (xb, yb) = pts[i], pts[(i + 1) % k]
-            area2 += (xa - x0) * (yb - y0) - (xb - x0) * (ya - y0)
-        if area2 < 0.0:  # make it counter-clockwise so the inward normal is the left normal
-            pts.reverse()
-            v = v[::-1].copy()
-            area2 = -area2
-        d = [(pts[(i + 1) % k][0] - pts[i][0], pts[(i + 1) % k][1] - pts[i][1]) for i in range(k)]
-        if k >= 3:
-            scale = max(max(abs(a), abs(b)) for a, b in d) ** 2
-            turns = (d[i][0] * d[(i + 1) % k][1] - d[i][1] * d[(i + 1) % k][0] for i in range(k))
-            if any(t < -1e-9 * scale for t in turns):
-                raise ValueError("PolygonFootprint needs a convex polygon; take convex_hull_en(corners) "
-                                 "if the hull is what is meant")
-        self._v = v
+        w, area2, g, convex = _polygon_setup(v)
+        if not convex:
+            raise ValueError(_NOT_CONVEX)
+        self._set(w, area2, g, degraded)
+
+    @classmethod
+    def _made(cls, w: np.ndarray, area2: float, g: np.ndarray, degraded: bool) -> "PolygonFootprint":
+        """From `_polygon_setup`'s results (the hot path makes them for two polygons in one call)."""
+        fp = cls.__new__(cls)
+        fp._set(w, area2, g, degraded)
+        return fp
+
+    def _set(self, w, area2, g, degraded) -> None:
+        self._v = w
         self._area_m2 = area2 / 2.0
         self.degraded = bool(degraded)
-        # Inward (left) normals of the CCW edges and their offsets: inside <=> nx e + ny n > c for all i.
-        self._nx = [-b for a, b in d]
-        self._ny = [a for a, b in d]
-        self._c = [nx * p[0] + ny * p[1] for nx, ny, p in zip(self._nx, self._ny, pts)]
-        if k:
-            self._lo, self._hi = v.min(axis=0).tolist(), v.max(axis=0).tolist()
+        self._kernel = (g, g.shape[0])
         self._polygon = None
 
     @property
@@ -309,27 +685,6 @@ class PolygonFootprint:
             self._polygon = shapely.Polygon(self._v) if len(self._v) >= 3 else shapely.Polygon()
         return self._polygon
 
-    def contains(self, east_m, north_m):
-        e, n = np.asarray(east_m, dtype=float), np.asarray(north_m, dtype=float)
-        if self._area_m2 <= 0.0:
-            return np.zeros(np.broadcast(e, n).shape, dtype=bool)
-        if e.shape != n.shape:
-            e, n = np.broadcast_arrays(e, n)
-        shape = e.shape
-        e, n = e.ravel(), n.ravel()  # 1-d so the masked write below lands in `inside`, scalars included
-        lo, hi = self._lo, self._hi
-        # Most particles are far from a 100 m footprint: four comparisons reject them, and the edge tests
-        # run only on the candidates (2.7x faster on a 2 km cloud).
-        inside = (e > lo[0]) & (e < hi[0]) & (n > lo[1]) & (n < hi[1])
-        idx = np.flatnonzero(inside)
-        if idx.size:
-            es, ns = e[idx], n[idx]
-            ok = es * self._nx[0] + ns * self._ny[0] > self._c[0]
-            for i in range(1, len(self._c)):
-                ok &= es * self._nx[i] + ns * self._ny[i] > self._c[i]
-            inside[idx] = ok
-        return inside.reshape(shape)
-
     def __repr__(self) -> str:
         return (f"PolygonFootprint({len(self._v)} vertices, {self._area_m2:.1f} m2"
                 f"{', degraded' if self.degraded else ''})")
@@ -348,7 +703,7 @@ def swept_footprint(prev_corners, corners, degraded: bool = False) -> PolygonFoo
     overclaims 8 % and misses nothing. The union of the two frames alone would miss 1.7 % of the turn's
     sweep, in a strip. The overclaim falls as 1/n with n sensor frames per interval, so a faster sensor
     rate is the cure if manoeuvres matter. The exact union would be non-convex and need shapely on the
-    hot path (10-18x slower than the convex test).
+    hot path (15-40x slower than the compiled convex test).
     """
     pts = np.concatenate([np.asarray(prev_corners, dtype=float).reshape(-1, 2),
                           np.asarray(corners, dtype=float).reshape(-1, 2)])
@@ -422,7 +777,7 @@ def frame_footprint(camera: Camera, prev_pose: Pose | None, pose: Pose) -> Polyg
 
 
 @dataclass(frozen=True)
-class NewCoverage:
+class NewCoverage(_ConvexTest):
     """What one sensor frame adds: the footprint swept since the last frame minus the last frame's own
     footprint.
 
@@ -430,7 +785,8 @@ class NewCoverage:
     look at each particle (and draw a detection for the truth) about footprint-length / (V dt) times per
     pass, turning any miss probability into almost certain detection. Crediting only the new area gives
     one look per pass, as the grid model's one look per cell. The previous footprint lies inside the hull,
-    so the new area is exactly area(hull) - area(previous).
+    so the new area is exactly area(hull) - area(previous). `contains` (and `indices_inside`) is the open
+    interior of the hull less the open interior of the previous footprint, in one compiled pass.
     """
 
     swept: PolygonFootprint
@@ -445,18 +801,27 @@ class NewCoverage:
         prev = self.previous.area_m2 if self.previous is not None else 0.0
         return max(0.0, self.swept.area_m2 - prev)
 
-    def contains(self, east_m, north_m):
-        inside = self.swept.contains(east_m, north_m)
-        if self.previous is not None and np.ndim(inside) and inside.any():
-            # only the few candidates inside the hull need the second test
-            idx = np.flatnonzero(inside)
-            inside[idx] = ~self.previous.contains(np.asarray(east_m)[idx], np.asarray(north_m)[idx])
-        elif self.previous is not None and not np.ndim(inside):
-            inside = bool(inside) and not bool(self.previous.contains(east_m, north_m))
-        return inside
+    @cached_property
+    def _kernel(self) -> tuple[np.ndarray, int]:
+        g, split = self.swept._kernel
+        # a previous footprint without area contains nothing, so it takes nothing away
+        if self.previous is not None and self.previous.area_m2 > 0.0:
+            g = np.concatenate((g, self.previous._kernel[0]))
+        return g, split
 
     def corners(self) -> np.ndarray:
         return self.swept.corners()
+
+
+def _new_coverage(before: np.ndarray, before_degraded: bool, now: np.ndarray, now_degraded: bool) -> NewCoverage:
+    """NewCoverage of a frame from the two projections' corners (float64 rows east, north)."""
+    hv, ha2, hg, pv, pa2, pg, g, split, convex = _coverage_geometry(before, now)
+    if not convex:
+        raise ValueError(_NOT_CONVEX)
+    coverage = NewCoverage(PolygonFootprint._made(hv, ha2, hg, before_degraded or now_degraded),
+                           PolygonFootprint._made(pv, pa2, pg, before_degraded))
+    coverage.__dict__["_kernel"] = (g, split)  # made in the same call: fill the cached_property
+    return coverage
 
 
 def frame_coverage(camera: Camera, prev_pose: Pose | None, pose: Pose,
@@ -467,28 +832,32 @@ def frame_coverage(camera: Camera, prev_pose: Pose | None, pose: Pose,
     if prev_pose is None:
         return NewCoverage(PolygonFootprint(now.corners_en, degraded=now.degraded), None), now
     before = prev_projection if prev_projection is not None else camera.project(prev_pose)
-    swept = swept_footprint(before.corners_en, now.corners_en, degraded=before.degraded or now.degraded)
-    return NewCoverage(swept, PolygonFootprint(before.corners_en, degraded=before.degraded)), now
+    corners = [np.ascontiguousarray(p.corners_en, dtype=float).reshape(-1, 2) for p in (before, now)]
+    return _new_coverage(corners[0], before.degraded, corners[1], now.degraded), now
 
 
 def coverage_footprint_fn(camera: Camera):
     """The `footprint_fn(prev_pose, pose)` the flying models call once per sensor frame: what the camera
-    newly covers since the previous frame (NewCoverage). Poses are any objects with east_m, north_m, alt_m,
-    roll_rad, pitch_rad, yaw_rad; each pose is projected once (the last projection is reused as the next
-    frame's previous one)."""
+    newly covers since the previous frame (NewCoverage, as `frame_coverage`). Poses are any objects with
+    east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad; each pose is projected once (the last projection
+    is reused as the next frame's previous one)."""
+    if camera.mounting not in MOUNTINGS:
+        raise ValueError(f"camera mounting must be one of {', '.join(MOUNTINGS)}; got '{camera.mounting}'")
+    optics = (camera.hfov_deg, camera.vfov_deg, camera.mounting, camera.max_range_factor)
     last: dict = {}
 
-    def as_pose(p) -> Pose:
-        return Pose(p.east_m, p.north_m, p.alt_m, p.roll_rad, p.pitch_rad, p.yaw_rad)
+    def project(p: tuple) -> tuple[np.ndarray, bool]:
+        corners, _, degraded, _ = _project(*p, *optics, boresight=False)
+        return corners, degraded
 
     def footprint(prev, pose) -> NewCoverage:
-        cur = as_pose(pose)
+        cur = (pose.east_m, pose.north_m, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
+        corners, degraded = project(cur)
         if prev is None or prev is pose:
-            return frame_coverage(camera, None, cur)[0]
-        before = as_pose(prev)
-        reuse = last.get("projection") if last.get("pose") == before else None
-        coverage, last["projection"] = frame_coverage(camera, before, cur, reuse)
-        last["pose"] = cur
-        return coverage
+            return NewCoverage(PolygonFootprint(corners, degraded=degraded), None)
+        before = (prev.east_m, prev.north_m, prev.alt_m, prev.roll_rad, prev.pitch_rad, prev.yaw_rad)
+        b_corners, b_degraded = last["projection"] if last.get("pose") == before else project(before)
+        last["pose"], last["projection"] = cur, (corners, degraded)
+        return _new_coverage(b_corners, b_degraded, corners, degraded)
 
     return footprint

@@ -113,3 +113,32 @@ def test_cache_key_separates_instances_and_forcing_files(tmp_path):
 
     os.utime(f, ns=(1, 1))  # the file changed
     assert drift.cache_key(drift.Instance(with_file, 1, a.targets_latlon)) != k1
+
+
+def _reference_bracket(t, t_s):
+    """The bracket as it was in numpy: searchsorted on the float64 output times."""
+    if t_s <= t[0]:
+        return 0, 0.0
+    if t_s >= t[-1]:
+        return len(t) - 2, 1.0
+    i = int(np.searchsorted(t, t_s, side="right")) - 1
+    return i, float((t_s - t[i]) / (t[i + 1] - t[i]))
+
+
+def test_bracket_and_rows_are_the_numpy_interpolation_bit_for_bit():
+    rng = np.random.default_rng(2)
+    times = np.concatenate([[-600.0], np.arange(0.0, 5401.0, 900.0)])
+    e = rng.normal(0.0, 500.0, (len(times), 50)).astype(np.float32)
+    n = rng.normal(0.0, 500.0, (len(times), 50)).astype(np.float32)
+    res = drift.DriftResult(times, [e], [n], [np.zeros(len(times))], [np.zeros(len(times))])
+    probes = np.concatenate([times, times + 1e-9, rng.uniform(-1000.0, 6000.0, 500), [times[-1] + 5.0]])
+    for t_s in probes.tolist() + [np.float32(450.5), 900]:
+        i, a = res.bracket(t_s)
+        assert (i, a) == _reference_bracket(times, t_s) and type(a) is float
+        e0, n0, e1, n1 = res.rows(0, i)
+        pe, pn = res.positions(0, t_s)
+        assert np.array_equal(pe, e[i] + a * (e[i + 1] - e[i]) if a else e[i].astype(float))
+        assert np.shares_memory(e0, e) and np.array_equal(e1, e[i + 1]) and np.array_equal(n1, n[i + 1])
+    # a new times array is picked up (the list kept for the bracket follows the array)
+    res.times_s = times * 2.0
+    assert res.bracket(1000.0) == _reference_bracket(times * 2.0, 1000.0)

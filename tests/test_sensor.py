@@ -7,7 +7,8 @@ import pytest
 import shapely
 from hypothesis import given, settings, strategies as st
 
-from cosim.sensor import (Camera, PolygonFootprint, Pose, convex_hull_en, dcm_body_to_ned, frame_footprint,
+from cosim.sensor import (Camera, NewCoverage, PolygonFootprint, Pose, TiledCloud, convex_hull_en,
+                          coverage_footprint_fn, dcm_body_to_ned, frame_coverage, frame_footprint,
                           nadir_footprint_side_m, project_footprint, swept_footprint)
 
 H_M = 100.0
@@ -292,3 +293,274 @@ def test_camera_errors_name_the_key_and_the_allowed_values():
     with pytest.raises(ValueError, match="mounting"):
         project_footprint(0, 0, 100, 0, 0, 0, 50, 50, mounting="nadir")
     assert Camera.for_nadir_side(100.0, H_M).hfov_deg == pytest.approx(math.degrees(2 * A_RAD))
+
+
+# --- The compiled containment test against its definition --------------------------------------------
+
+
+def _reference_inside(corners, e, n):
+    """The definition, in plain numpy: the open interior of the convex polygon with these vertices
+    (counter-clockwise), as a bounding box and one half-plane n_i . p > c_i per edge, inward normals
+    (nx, ny) = (-dy, dx) of each edge and c_i = n_i . (its first vertex)."""
+    v = np.asarray(corners, dtype=float)
+    e, n = np.asarray(e, dtype=float), np.asarray(n, dtype=float)
+    if len(v) < 3:
+        return np.zeros(e.shape, dtype=bool)
+    x, y = v[:, 0], v[:, 1]
+    if np.sum((x - x[0]) * (np.roll(y, -1) - y[0]) - (np.roll(x, -1) - x[0]) * (y - y[0])) <= 0.0:
+        return np.zeros(e.shape, dtype=bool)
+    inside = (e > x.min()) & (e < x.max()) & (n > y.min()) & (n < y.max())
+    for i in range(len(v)):
+        j = (i + 1) % len(v)
+        nx, ny = -(y[j] - y[i]), x[j] - x[i]
+        inside &= e * nx + n * ny > nx * x[i] + ny * y[i]
+    return inside
+
+
+def _edge_and_vertex_points(rng, polys, count):
+    """Points exactly on edges (float32-exact polygons), a hair either side, vertices and the box sides."""
+    pts = []
+    for v in polys:
+        i = rng.integers(0, len(v), count)
+        a, b = v[i], v[(i + 1) % len(v)]
+        t = rng.uniform(0.0, 1.0, (count, 1))
+        on = a + t * (b - a)
+        normal = np.column_stack([-(b - a)[:, 1], (b - a)[:, 0]])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        pts += [on, on + 1e-3 * normal, on - 1e-3 * normal, v, v + [1e-3, 0.0], v - [0.0, 1e-3],
+                np.column_stack([np.full(count, v[:, 0].min()), rng.uniform(v[:, 1].min(), v[:, 1].max(), count)])]
+    return np.concatenate(pts)
+
+
+def _coverages(rng):
+    """NewCoverages of real frames (level, banked, turning, degraded) and of random convex pairs."""
+    out = []
+    cam = CAM
+    fn = coverage_footprint_fn(cam)
+    prev = None
+    for step in range(25):  # a turn with a roll-in, 9 m per frame
+        pose = Pose(300.0 + 9.0 * math.sin(0.1 * step), 9.0 * step, H_M, math.radians(2.0 * step),
+                    math.radians(3.0), 0.1 * step)
+        out.append(fn(prev, pose))
+        prev = pose
+    out.append(fn(Pose(0.0, 0.0, H_M), Pose(0.0, 9.0, H_M, math.radians(80.0))))  # degraded
+    out.append(fn(Pose(0.0, 0.0, H_M, math.pi), Pose(0.0, 9.0, H_M)))  # previous empty
+    for _ in range(10):
+        a, b = _random_convex(rng), _random_convex(rng)
+        out.append(NewCoverage(PolygonFootprint(convex_hull_en(np.concatenate([a, b]))), PolygonFootprint(a)))
+    # float32-exact outlines, so points can sit exactly on their edges: a square and a triangle
+    sq = np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]])
+    tri = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    out.append(NewCoverage(PolygonFootprint(sq), PolygonFootprint(tri)))
+    out.append(NewCoverage(PolygonFootprint(tri), None))
+    return out
+
+
+def _reference_new(cov, e, n):
+    inside = _reference_inside(cov.swept.corners(), e, n)
+    if cov.previous is not None:
+        inside &= ~_reference_inside(cov.previous.corners(), e, n)
+    return inside
+
+
+def test_the_compiled_test_is_the_half_plane_definition_on_edges_and_vertices():
+    rng = np.random.default_rng(20250211)
+    for cov in _coverages(rng):
+        v = cov.swept.corners()
+        polys = [v] + ([cov.previous.corners()] if cov.previous is not None and len(cov.previous.corners()) else [])
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        span = np.maximum(hi - lo, 1.0)
+        cloud = rng.uniform(lo - 0.3 * span, hi + 0.3 * span, (4000, 2))
+        pts = np.concatenate([cloud, _edge_and_vertex_points(rng, polys, 300)])
+        e, n = pts[:, 0], pts[:, 1]
+        want = _reference_new(cov, e, n)
+        assert (cov.contains(e, n) == want).all()
+        assert (cov.swept.contains(e, n) == _reference_inside(v, e, n)).all()
+        assert np.array_equal(cov.indices_inside(e, n, e, n, 0.0), np.flatnonzero(want))
+        assert [cov.contains_point(a, b) for a, b in pts[::37]] == list(want[::37])
+        m = 2 * (len(e) // 2)
+        assert np.array_equal(cov.contains(e[:m].reshape(2, -1), n[:m].reshape(2, -1)), want[:m].reshape(2, -1))
+        if cov.previous is not None and len(v) >= 3:
+            assert want.any() and not want.all()
+
+
+def test_the_fused_and_tiled_passes_are_contains_of_the_interpolated_positions():
+    # float32 rows as the drift stores them: positions are formed in float32 (as numpy does with a Python
+    # float frac), then tested in float64. Static particles sit exactly on edges and vertices.
+    rng = np.random.default_rng(7)
+    covs = _coverages(rng)
+    for cov in covs:
+        v = cov.swept.corners()
+        polys = [v] + ([cov.previous.corners()] if cov.previous is not None and len(cov.previous.corners()) else [])
+        centre, size = v.mean(axis=0) if len(v) else np.zeros(2), max(np.ptp(v, axis=0).max() if len(v) else 1.0, 1.0)
+        count = 3000
+        e0 = rng.normal(centre[0], 2.0 * size, count)
+        n0 = rng.normal(centre[1], 2.0 * size, count)
+        drift = rng.normal(0.0, size, 2) + rng.normal(0.0, 0.2 * size, (count, 2))
+        still = _edge_and_vertex_points(rng, polys, 40)
+        e0 = np.concatenate([e0, still[:, 0]]).astype(np.float32)
+        n0 = np.concatenate([n0, still[:, 1]]).astype(np.float32)
+        e1 = e0.copy()
+        n1 = n0.copy()
+        e1[:count] += drift[:, 0].astype(np.float32)
+        n1[:count] += drift[:, 1].astype(np.float32)
+        e1[5] = np.nan  # a particle that leaves the drift: only its first output is a position
+        tiled = TiledCloud(e0, n0, e1, n1)
+        for frac in [0.0, 1.0, 0.5, 1.0 / 16, 3.0 / 16, 15.0 / 16] + rng.uniform(0.0, 1.0, 8).tolist():
+            if frac == 0.0:
+                e, n = e0.astype(float), n0.astype(float)
+            else:
+                e, n = e0 + frac * (e1 - e0), n0 + frac * (n1 - n0)
+                assert e.dtype == np.float32
+            want = np.flatnonzero(_reference_new(cov, e, n))
+            assert np.array_equal(np.flatnonzero(cov.contains(e, n)), want)
+            assert np.array_equal(cov.indices_inside(e0, n0, e1, n1, frac), want)
+            assert np.array_equal(cov.indices_inside_tiled(tiled, frac), want)
+        # outside the interval the tiles say nothing, and the full pass answers
+        assert np.array_equal(cov.indices_inside_tiled(tiled, 1.25), cov.indices_inside(e0, n0, e1, n1, 1.25))
+
+
+def test_tiled_cloud_boxes_hold_every_position_of_their_subinterval():
+    rng = np.random.default_rng(3)
+    e0, n0 = rng.normal(0.0, 600.0, (2, 5000)).astype(np.float32)
+    e1 = (e0 + rng.normal(300.0, 80.0, 5000)).astype(np.float32)
+    n1 = (n0 + rng.normal(-200.0, 80.0, 5000)).astype(np.float32)
+    c = TiledCloud(e0, n0, e1, n1)
+    assert sorted(c.order) == list(range(5000))
+    subintervals = c.boxes.shape[0]
+    for frac in rng.uniform(0.0, 1.0, 30).tolist():  # Python floats, as DriftResult.bracket gives
+        f = np.float32(frac)
+        s = min(int(float(f) * subintervals), subintervals - 1)
+        e, n = (e0 + frac * (e1 - e0))[c.order], (n0 + frac * (n1 - n0))[c.order]
+        for t in range(len(c.starts) - 1):
+            sl = slice(c.starts[t], c.starts[t + 1])
+            box = c.boxes[s, t]
+            assert box[0] <= e[sl].min() and e[sl].max() <= box[1]
+            assert box[2] <= n[sl].min() and n[sl].max() <= box[3]
+    # and the tiles are small: a tile's box is a fraction of the cloud's
+    assert np.median(c.boxes[8, :, 1] - c.boxes[8, :, 0]) < 0.3 * np.ptp(e0)
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 1.0), st.integers(1, 8))
+@settings(max_examples=40, deadline=None)
+def test_weights_never_increase_under_the_fused_update(seed, pod, frames):
+    from cosim.belief import Belief
+
+    rng = np.random.default_rng(seed)
+    e0, n0 = rng.normal(0.0, 150.0, (2, 2000)).astype(np.float32)
+    e1, n1 = (e0 + 60.0).astype(np.float32), (n0 - 30.0).astype(np.float32)
+    cloud = TiledCloud(e0, n0, e1, n1)
+    belief = Belief([2000])
+    fn = coverage_footprint_fn(CAM)
+    prev = None
+    for step in range(frames):
+        pose = Pose(-40.0 + 9.0 * step, 10.0 * step, H_M, rng.uniform(-0.4, 0.4), 0.05, rng.uniform(0, 6.3))
+        cov = fn(prev, pose)
+        prev = pose
+        frac = step / frames
+        idx = cov.indices_inside_tiled(cloud, frac)
+        before = belief.weights[0].copy()
+        removed = belief.observe(0, idx, pod)
+        after = belief.weights[0]
+        assert np.all(after <= before)
+        rest = np.ones(2000, bool)
+        rest[idx] = False
+        assert np.array_equal(after[rest], before[rest])
+        assert np.array_equal(after[idx], before[idx] * (1.0 - pod))
+        assert removed == pytest.approx(before[idx].sum() * pod)
+
+
+def _reference_hull(points):
+    """Andrew's monotone chain in plain Python (the definition convex_hull_en is compiled from)."""
+    p = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
+    if len(p) < 3:
+        return np.array(p).reshape(-1, 2)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    chains = []
+    for seq in (p, p[::-1]):
+        chain: list = []
+        for q in seq:
+            while len(chain) >= 2 and cross(chain[-2], chain[-1], q) <= 0.0:
+                chain.pop()
+            chain.append(q)
+        chains.append(chain[:-1])
+    return np.array(chains[0] + chains[1])
+
+
+def test_convex_hull_is_the_monotone_chain_with_duplicates_and_collinear_points():
+    rng = np.random.default_rng(11)
+    sets = [rng.normal(0.0, 50.0, (int(rng.integers(1, 40)), 2)) + rng.uniform(-2e4, 2e4, 2) for _ in range(200)]
+    sets += [np.round(rng.uniform(0, 4, (30, 2))) for _ in range(50)]  # many duplicates and collinear runs
+    sets += [np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]), np.array([[1.0, 2.0]] * 5)]
+    for pts in sets:
+        assert np.array_equal(convex_hull_en(pts), _reference_hull(pts))
+    assert convex_hull_en(np.empty((0, 2))).shape == (0, 2)
+
+
+def test_the_kernel_array_is_the_polygon_definition():
+    # area, orientation and the (nx, ny, c) per edge are the plain float formulas, bit for bit
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        v = _random_convex(rng)
+        if rng.random() < 0.5:
+            v = v[::-1]  # clockwise in: counter-clockwise out
+        fp = PolygonFootprint(v)
+        pts = v.tolist()
+        x0, y0 = pts[0]
+        area2 = 0.0
+        for i in range(len(pts)):
+            (xa, ya), (xb, yb) = pts[i], pts[(i + 1) % len(pts)]
+            area2 += (xa - x0) * (yb - y0) - (xb - x0) * (ya - y0)
+        if area2 < 0.0:
+            pts.reverse()
+        assert fp.area_m2 == abs(area2) / 2.0
+        assert fp.corners().tolist() == pts
+        g, split = fp._kernel
+        want = [min(p[0] for p in pts), max(p[0] for p in pts), min(p[1] for p in pts), max(p[1] for p in pts)]
+        for i, (xa, ya) in enumerate(pts):
+            xb, yb = pts[(i + 1) % len(pts)]
+            want += [-(yb - ya), xb - xa, -(yb - ya) * xa + (xb - xa) * ya]
+        assert g.tolist() == want and split == len(want)
+
+
+def test_coverage_fn_is_frame_coverage_and_reuses_the_last_projection():
+    fn = coverage_footprint_fn(CAM)
+    poses = [Pose(9.0 * i, 0.0, H_M, 0.1 * i, 0.02, 0.3) for i in range(5)]
+    prev = None
+    proj = None
+    for pose in poses:
+        got = fn(prev, pose)
+        want, proj = frame_coverage(CAM, prev, pose, proj)
+        assert np.array_equal(got.corners(), want.corners()) and got.area_m2 == want.area_m2
+        assert np.array_equal(got._kernel[0], want._kernel[0]) and got._kernel[1] == want._kernel[1]
+        assert (got.previous is None) == (want.previous is None)
+        prev = pose
+    # the same projection as the public one, bit for bit
+    for pose in poses:
+        assert np.array_equal(PolygonFootprint(CAM.footprint(pose)).corners(),
+                              fn(None, pose).swept.corners())
+
+
+def test_the_loop_gives_what_the_reference_definition_gives(monkeypatch):
+    # End to end: a flying search with misses (POD 0.7, so the detector draws) through the loop's tiled
+    # path, and again with the camera footprints reduced to the reference definition (numpy, the
+    # positions made, no tiles): the same weights, effort, finds and draws.
+    from cosim import drift, loop, sensor
+    from conftest import make_scenario
+
+    sc = make_scenario(targets={"count": 2, "distance_m": 1500, "spread_m": 200, "particles": 1500},
+                       uav={"endurance_s": 1500.0},
+                       search={"planner": "spiral", "flight": "pointmass", "detection": {"miss_probability": 0.3}})
+    inst = drift.make_instance(sc)
+    cloud = drift.run_leeway(inst)
+    fast = loop.run(sc, instance=inst, drift_result=cloud, mavlink=False)
+    monkeypatch.delattr(sensor._ConvexTest, "indices_inside_tiled")
+    monkeypatch.setattr(sensor.NewCoverage, "contains", lambda self, e, n: _reference_new(self, e, n))
+    ref = loop.run(sc, instance=inst, drift_result=cloud, mavlink=False)
+    assert all(np.array_equal(a, b) for a, b in zip(fast.weights, ref.weights))
+    assert [(f.target, f.t_s) for f in fast.finds] == [(f.target, f.t_s) for f in ref.finds]
+    assert fast.metrics.as_dict() == ref.metrics.as_dict()
+    assert 0.0 < fast.metrics.belief_pos < 1.0 and min(w.min() for w in fast.weights) < 1.0 / 1500
