@@ -1,7 +1,7 @@
 """Flight-model speed: bare JSBSim steps/s for sar_uav vs the full JSBSimFlight loop, in one process.
 
 Bare: trimmed sar_uav, fdm.run() in a tight loop (the ceiling). Loop: JSBSimFlight with the autopilot
-(20 Hz guidance, inner loops in JSBSim), light turbulence, a 10 m/s wind and a square footprint stand-in,
+(10 Hz guidance, inner loops in JSBSim), light turbulence, a 10 m/s wind and a square footprint stand-in,
 flying a lawnmower pattern; physics steps per wall second, and the real-time factor of a 2 h flight
 extrapolated from SIM_S simulated. Targets: loop/bare >= 0.5, >= 300 x real time on one core.
 
@@ -93,7 +93,7 @@ def main() -> None:
     steps_k, rtf_k = loop(JSBSimFlight, sim_s, repeats=1, estimator="kalman")
     _, rtf_pm = loop(PointMassFlight, sim_s, repeats=1)
     print(f"bare JSBSim (sar_uav, {PHYSICS_HZ} Hz):        {b:10.0f} steps/s  ({b / PHYSICS_HZ:7.0f} x real time)")
-    print(f"JSBSimFlight loop (autopilot 20 Hz):  {steps:10.0f} steps/s  ({rtf:7.0f} x real time)")
+    print(f"JSBSimFlight loop (autopilot 10 Hz):  {steps:10.0f} steps/s  ({rtf:7.0f} x real time)")
     print(f"ratio loop / bare:                    {steps / b:10.2f}   (target >= 0.5)")
     print(f"2 h flight: {7200.0 / rtf:.1f} s wall, {rtf:.0f} x real time (target >= 300), "
           f"extrapolated from {sim_s:g} s simulated")

@@ -7,12 +7,12 @@ sensing, the belief update and the replanning, so every flight model shares them
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 
-@dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
+    """One sensor frame (a NamedTuple: the flying models make two a second for hours of flight)."""
+
     t_s: float
     east_m: float
     north_m: float

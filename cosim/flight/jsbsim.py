@@ -34,9 +34,9 @@ millimetres), so guidance does not call pyproj at 20 Hz.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from datetime import datetime, timedelta
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -80,8 +80,7 @@ def cruise_trim(airspeed_mps: float, altitude_m: float, battery_h: int) -> tuple
     return t["electrical_power_w"], t["throttle"], ac.get(fdm, "attitude/theta-rad")
 
 
-@dataclass(frozen=True)
-class Pose:
+class Pose(NamedTuple):
     """True pose handed to the footprint function (local frame, SI)."""
 
     t_s: float
