@@ -50,6 +50,60 @@ class LocalFrame:
         self.__post_init__()
 
 
+class PointConverter:
+    """Fast single-point conversion in one LocalFrame, for callers that convert one moving point many
+    times a second (the aircraft's position at the guidance rate, telemetry).
+
+    Each direction keeps a reference point converted exactly (pyproj) and the conversion's Jacobian there
+    (central differences over 1e-4 deg or 10 m); within `refresh_m` of it a point is converted by the
+    Jacobian, farther away the reference moves to the point. The linearisation error is second order, the
+    largest term the change of the longitude scale with latitude, d_e d_n tan(lat) / R_earth: 2 mm at
+    refresh_m = 100 m and 54 deg N (tests/test_geometry.py), below the 1.1 cm of MAVLink's 1e-7 deg
+    integers. One exact conversion costs about 40 us, the linear one under 1 us.
+    """
+
+    def __init__(self, frame: LocalFrame, refresh_m: float = 100.0):
+        self.frame = frame
+        self.refresh_m = refresh_m
+        self._fwd: tuple | None = None  # lat, lon, e, n, de/dlat, dn/dlat, de/dlon, dn/dlon
+        self._inv: tuple | None = None  # e, n, lat, lon, dlat/de, dlon/de, dlat/dn, dlon/dn
+
+    def _ref_local(self, lat: float, lon: float) -> tuple:
+        d, f = 1e-4, self.frame
+        e0, n0 = (float(v) for v in f.to_local(lat, lon))
+        (ea, eb), (na, nb) = f.to_local(np.array([lat + d, lat - d]), np.array([lon, lon]))
+        (ec, ed), (nc, nd) = f.to_local(np.array([lat, lat]), np.array([lon + d, lon - d]))
+        self._fwd = (lat, lon, e0, n0, (ea - eb) / (2 * d), (na - nb) / (2 * d), (ec - ed) / (2 * d),
+                     (nc - nd) / (2 * d))
+        return self._fwd
+
+    def to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        r = self._fwd or self._ref_local(lat_deg, lon_deg)
+        dla, dlo = lat_deg - r[0], lon_deg - r[1]
+        e = r[2] + r[4] * dla + r[6] * dlo
+        n = r[3] + r[5] * dla + r[7] * dlo
+        if (e - r[2]) ** 2 + (n - r[3]) ** 2 > self.refresh_m ** 2:
+            r = self._ref_local(lat_deg, lon_deg)
+            e, n = r[2], r[3]
+        return e, n
+
+    def _ref_latlon(self, east_m: float, north_m: float) -> tuple:
+        d, f = 10.0, self.frame
+        la0, lo0 = (float(v) for v in f.to_latlon(east_m, north_m))
+        (la, lb), (loa, lob) = f.to_latlon(np.array([east_m + d, east_m - d]), np.array([north_m, north_m]))
+        (lc, ld), (loc, lod) = f.to_latlon(np.array([east_m, east_m]), np.array([north_m + d, north_m - d]))
+        self._inv = (east_m, north_m, la0, lo0, (la - lb) / (2 * d), (loa - lob) / (2 * d), (lc - ld) / (2 * d),
+                     (loc - lod) / (2 * d))
+        return self._inv
+
+    def to_latlon(self, east_m: float, north_m: float) -> tuple[float, float]:
+        r = self._inv
+        if r is None or (east_m - r[0]) ** 2 + (north_m - r[1]) ** 2 > self.refresh_m ** 2:
+            r = self._ref_latlon(east_m, north_m)
+        de, dn = east_m - r[0], north_m - r[1]
+        return r[2] + r[4] * de + r[6] * dn, r[3] + r[5] * de + r[7] * dn
+
+
 def destination(lat_deg: float, lon_deg: float, bearing_deg: float, distance_m: float) -> tuple[float, float]:
     """Point at `distance_m` along the geodesic from (lat, lon) with initial bearing (clockwise from north)."""
     lon2, lat2, _ = WGS84.fwd(lon_deg, lat_deg, bearing_deg, distance_m)

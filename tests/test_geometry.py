@@ -63,3 +63,23 @@ def test_rect_footprint_contains_half_open():
     n = np.array([0.0, 0.0, 0.0, -50.0, 50.0])
     assert f.contains(e, n).tolist() == [True, True, False, True, False]
     assert f.area_m2 == 10_000.0
+
+
+def test_point_converter_matches_pyproj_to_a_centimetre_along_a_flight():
+    from cosim.geo import PointConverter
+
+    frame = LocalFrame(53.72, 7.19)
+    conv = PointConverter(frame)
+    rng = np.random.default_rng(5)
+    e, n = 9000.0, -4000.0
+    worst_m = worst_deg = 0.0
+    for _ in range(3000):  # a wandering 20 km track, 0-40 m between calls
+        e += float(rng.uniform(-40.0, 40.0))
+        n += float(rng.uniform(-40.0, 40.0))
+        lat, lon = (float(v) for v in frame.to_latlon(e, n))
+        fe, fn = conv.to_local(lat, lon)
+        worst_m = max(worst_m, math.hypot(fe - e, fn - n))
+        flat, flon = conv.to_latlon(e, n)
+        worst_deg = max(worst_deg, abs(flat - lat), abs(flon - lon))
+    assert worst_m < 0.005 and worst_deg < 5e-8  # MAVLink's integer lat/lon resolve 1e-7 deg
+    assert conv.to_latlon(0.0, 0.0) == pytest.approx((53.72, 7.19), abs=1e-9)  # a far jump re-references

@@ -26,9 +26,9 @@ Energy: the battery (aircraft.battery_for_endurance) is integrated from systems/
 power-w (trapezoid at the guidance rate); the commander orders RTL when the energy left reaches what the
 way home needs against the forecast wind plus the battery's reserve (cosim.flight.energy).
 
-Position: JSBSim's geodetic lat/lon go to the local frame through an exact conversion (pyproj) at a
-reference point, refreshed every REF_REFRESH_M, plus its Jacobian in between (error ~ d^2 / R_earth,
-millimetres), so guidance does not call pyproj at 20 Hz.
+Position: JSBSim's geodetic lat/lon go to the local frame through geo.PointConverter: an exact conversion
+(pyproj) at a reference point, refreshed every REF_REFRESH_M, plus its Jacobian in between (error
+~ d^2 tan(lat) / R_earth, millimetres), so guidance does not call pyproj at every tick.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from cosim.autopilot.navigator import LOITER_RADIUS_M
 from cosim.flight import Frame
 from cosim.flight import aircraft as ac
 from cosim.flight import energy as _energy
-from cosim.geo import LocalFrame
+from cosim.geo import LocalFrame, PointConverter
 from cosim.sensor import RectFootprint
 
 FT = ac.FT
@@ -64,7 +64,7 @@ TURBULENCE_SEVERITY = {"off": 0, "light": 3, "moderate": 4, "severe": 6}  # MIL-
 # and the level's value, so the three levels differ at search altitude too.
 TURBULENCE_W20_MPS = {"off": 0.0, "light": 15 * 0.514444, "moderate": 30 * 0.514444, "severe": 45 * 0.514444}
 TURB_REF_ALT_M = 6.096  # 20 ft
-REF_REFRESH_M = 300.0
+REF_REFRESH_M = 100.0
 STARTS = ("air", "takeoff")
 # Catapult or hand launch from the home point on the shore (JSBSim's ground plane, at 0 ft, is the sea
 # level): released wings level at 3 m with 1.25 x the 12 m/s stall speed, then the TAKEOFF climb-out.
@@ -246,8 +246,8 @@ class JSBSimFlight(AutopilotFlight):
         self.estimator = _est.make(estimator, est_rng, self.dt_tick_s)
         self.energy_left_wh = self.battery.energy_wh
         self._p_prev_w = self._rd[12]()
-        self._ref = None
-        self._refresh_ref(lat, lon)
+        self._conv = PointConverter(frame, REF_REFRESH_M)
+        self._last_latlon = (lat, lon)
         self._next_wind_s = self.wind_update_s
         self._energy_home_wh = 0.0
         self._update_energy_home(start_east_m, start_north_m)
@@ -314,29 +314,14 @@ class JSBSimFlight(AutopilotFlight):
                                                          self.cruise_power_w)
 
     # -- position conversion ------------------------------------------------------------------------------
-    def _refresh_ref(self, lat: float, lon: float) -> None:
-        d = 1e-4
-        e0, n0 = (float(v) for v in self.frame_ref.to_local(lat, lon))
-        e1, n1 = (float(v) for v in self.frame_ref.to_local(lat + d, lon))
-        e2, n2 = (float(v) for v in self.frame_ref.to_local(lat, lon + d))
-        self._ref = (lat, lon, e0, n0, (e1 - e0) / d, (n1 - n0) / d, (e2 - e0) / d, (n2 - n0) / d)
-
-    def _local(self, lat: float, lon: float) -> tuple[float, float]:
-        la0, lo0, e0, n0, de_dla, dn_dla, de_dlo, dn_dlo = self._ref
-        dla, dlo = lat - la0, lon - lo0
-        e = e0 + de_dla * dla + de_dlo * dlo
-        n = n0 + dn_dla * dla + dn_dlo * dlo
-        if (e - e0) ** 2 + (n - n0) ** 2 > REF_REFRESH_M ** 2:
-            self._refresh_ref(lat, lon)
-            e, n = self._ref[2], self._ref[3]
-        return e, n
-
     def _read(self) -> NavState:
         r = self._rd
         lat, lon = r[0](), r[1]()
-        if not (math.isfinite(lat) and math.isfinite(lon)):
-            lat, lon = self._ref[0], self._ref[1]
-        e, n = self._local(lat, lon)
+        if math.isfinite(lat) and math.isfinite(lon):
+            self._last_latlon = (lat, lon)
+        else:
+            lat, lon = self._last_latlon
+        e, n = self._conv.to_local(lat, lon)
         # aeqd grid north differs from true north by the meridian convergence (< 0.2 deg within 20 km):
         # velocities are kept in true east/north
         return NavState(self._t_steps / self.physics_hz, e, n, r[2]() * FT, r[4]() * FT, r[3]() * FT,

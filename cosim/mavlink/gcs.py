@@ -3,7 +3,8 @@ missions on the vehicle over a real MAVLink connection.
 
 All calls block on the wall clock while MAVSDK runs the transfer; the caller's simulated clock stands still
 meanwhile (the lockstep contract), and the vehicle must be pumped by its own thread (`UdpVehicleLink`).
-MAVSDK's callbacks run on MAVSDK's thread, so the progress subscription only stores the latest value.
+No MAVSDK subscription is held: a callback would run on MAVSDK's thread and take the GIL from the
+simulation for every message it reports.
 
 A lost final MISSION_ACK makes MAVSDK report TIMEOUT although the vehicle committed the mission; `upload`
 then downloads and compares instead of blindly uploading again.
@@ -11,7 +12,6 @@ then downloads and compares instead of blindly uploading again.
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass
 
@@ -66,20 +66,9 @@ class GroundStation:
             self.mavsdk.destroy()
             raise GcsError(f"no autopilot heartbeat on {url} within {connect_timeout_s} s")
         self.mission = MissionRaw(self.system)
-        self._progress = (0, 0)
-        self._progress_lock = threading.Lock()
-        self._sub = self.mission.subscribe_mission_progress(self._on_progress)
+        # No mission-progress subscription: nothing reads it, and its callbacks would take the GIL from
+        # MAVSDK's thread on every MISSION_CURRENT (thousands per simulated hour).
         self.reports: list[UploadReport] = []
-
-    def _on_progress(self, progress, *_):
-        # MAVSDK's thread: store only, never call back into MAVSDK from here
-        with self._progress_lock:
-            self._progress = (int(progress.current), int(progress.total))
-
-    @property
-    def progress(self) -> tuple[int, int]:
-        with self._progress_lock:
-            return self._progress
 
     # -- transfers -------------------------------------------------------------------------------------------
     def _upload_call(self, mtype: int):
@@ -140,11 +129,9 @@ class GroundStation:
         self.mission.set_current_mission_item(seq)
 
     def close(self) -> None:
-        try:
-            self.mission.unsubscribe_mission_progress(self._sub)
-        except Exception:  # noqa: BLE001 - closing twice or after a failed start is harmless
-            pass
-        self.mavsdk.destroy()
+        if self.mavsdk is not None:  # closing twice is harmless
+            self.mavsdk.destroy()
+            self.mavsdk = None
 
 
 _QUIET = False

@@ -19,6 +19,7 @@ import queue
 import time
 from dataclasses import dataclass, field
 
+from cosim.geo import PointConverter
 from cosim.mavlink.gcs import GroundStation
 from cosim.mavlink.tlog import TlogRecorder, past_epoch_s
 from cosim.mavlink.vehicle import Telemetry, UdpVehicleLink, Vehicle, free_udp_port
@@ -146,6 +147,7 @@ class MavlinkMissionLayer:
         self._last_frame = None
         self._closed = False
         self.transfer_wall_s = 0.0
+        self._latlon = PointConverter(frame)  # telemetry positions: mm from pyproj's, at a fortieth of the cost
         self._send_telemetry(model.frame())
 
     # -- the flight-model API (delegated) ------------------------------------------------------------------
@@ -269,7 +271,7 @@ class MavlinkMissionLayer:
             self._send_telemetry(f)
 
     def _send_telemetry(self, f) -> None:
-        lat, lon = self.geo.to_latlon(f.east_m, f.north_m)
+        lat, lon = self._latlon.to_latlon(f.east_m, f.north_m)
         ve = f.groundspeed_mps * math.sin(f.heading_rad)
         vn = f.groundspeed_mps * math.cos(f.heading_rad)
         bat = getattr(self.model, "battery", None)
