@@ -349,7 +349,11 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
     from cosim.flight.pointmass import PointMassFlight
     from cosim.mavlink.layer import MavlinkMissionLayer
 
-    model = PointMassFlight(frame=FRAME, start_time=T0, forcing=None, airspeed_mps=18.0, altitude_m=100.0,
+    from cosim.forcing import ConstantVector, ForcingSource, log_wind_factor
+
+    # a 6 m/s northerly crosswind at 100 m on the east-west legs: the nose crabs, the track does not
+    wind = ForcingSource(ConstantVector(0.0, 0.0), ConstantVector(0.0, 6.0 / float(log_wind_factor(100.0))))
+    model = PointMassFlight(frame=FRAME, start_time=T0, forcing=wind, airspeed_mps=18.0, altitude_m=100.0,
                             endurance_s=3600.0)
     layer = MavlinkMissionLayer(model, FRAME, (0.0, 0.0), area_half_size_m=3000.0, start_time=T0)
     try:
@@ -372,6 +376,7 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
     mlog = mavutil.mavlink_connection(str(path))
     kinds = {}
     last_t = 0.0
+    pos = []
     while True:
         m = mlog.recv_match()
         if m is None:
@@ -379,7 +384,22 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
         kinds[m.get_type()] = kinds.get(m.get_type(), 0) + 1
         assert m._timestamp >= last_t
         last_t = m._timestamp
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            pos.append(m)
     assert kinds["MISSION_ITEM_INT"] >= 5 and kinds["GLOBAL_POSITION_INT"] > 100
+    # the reported velocity points where the aircraft goes (its track), not where the nose points
+    crab = []
+    chords = []
+    for a, b in zip(pos, pos[1:]):
+        e0, n0 = FRAME.to_local(a.lat * 1e-7, a.lon * 1e-7)
+        e1, n1 = FRAME.to_local(b.lat * 1e-7, b.lon * 1e-7)
+        chords.append((math.atan2(float(e1 - e0), float(n1 - n0)), b))
+    for (before, _), (track, b) in zip(chords, chords[1:]):
+        steady = abs(math.remainder(track - before, 2 * math.pi)) < math.radians(0.5)  # a straight leg
+        if steady and abs(math.sin(track)) > 0.99 and math.hypot(b.vx, b.vy) > 1000:  # east-west, flying
+            assert abs(math.remainder(math.atan2(b.vy, b.vx) - track, 2 * math.pi)) < math.radians(1.0)
+            crab.append(abs(math.remainder(math.radians(b.hdg / 100.0) - track, 2 * math.pi)))
+    assert len(crab) > 20 and np.median(crab) > math.radians(15.0)  # asin(6 / 18) = 19.5 deg of crab
     assert kinds["MISSION_ITEM_REACHED"] == 3 and kinds["HEARTBEAT"] >= 1
     assert last_t < time.time() - 86400  # stamps on a past date
 

@@ -26,6 +26,7 @@ class Frame(NamedTuple):
     pitch_rad: float = 0.0
     energy_left_wh: float | None = None  # None where the model has no battery (grid)
     mode: str = "AUTO"  # commander mode: AUTO, RTL, LOITER
+    course_rad: float | None = None  # direction of the ground velocity (heading is the nose); None: heading
 
 
 class FlightModel(Protocol):

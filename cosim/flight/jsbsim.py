@@ -140,7 +140,7 @@ class AutopilotFlight:
         fp = footprint if footprint is not None else self.footprint_fn(self._pose, self._pose)
         return Frame(s.t_s, s.east_m, s.north_m, s.alt_m, s.yaw_rad % (2 * math.pi), s.airspeed_mps,
                      math.hypot(s.vel_e_mps, s.vel_n_mps), fp, reached, s.roll_rad, s.pitch_rad,
-                     self.energy_left_wh, self.autopilot.mode)
+                     self.energy_left_wh, self.autopilot.mode, math.atan2(s.vel_e_mps, s.vel_n_mps) % (2 * math.pi))
 
     def _end(self, failure: str | None = None, reason: str | None = None) -> None:
         self._exhausted = True

@@ -272,8 +272,9 @@ class MavlinkMissionLayer:
 
     def _send_telemetry(self, f) -> None:
         lat, lon = self._latlon.to_latlon(f.east_m, f.north_m)
-        ve = f.groundspeed_mps * math.sin(f.heading_rad)
-        vn = f.groundspeed_mps * math.cos(f.heading_rad)
+        course = f.heading_rad if f.course_rad is None else f.course_rad  # the ground velocity, not the nose
+        ve = f.groundspeed_mps * math.sin(course)
+        vn = f.groundspeed_mps * math.cos(course)
         bat = getattr(self.model, "battery", None)
         cap = getattr(bat, "energy_wh", None)
         pct = -1
