@@ -28,7 +28,7 @@ way home needs against the forecast wind plus the battery's reserve (cosim.fligh
 
 Position: JSBSim's geodetic lat/lon go to the local frame through geo.PointConverter: an exact conversion
 (pyproj) at a reference point, refreshed every REF_REFRESH_M, plus its Jacobian in between (error
-~ d^2 tan(lat) / R_earth, millimetres), so guidance does not call pyproj at every tick.
+~ d^2 tan(lat) / R_earth: 2 cm at 300 m), so guidance does not call pyproj at every tick.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ TURBULENCE_SEVERITY = {"off": 0, "light": 3, "moderate": 4, "severe": 6}  # MIL-
 # and the level's value, so the three levels differ at search altitude too.
 TURBULENCE_W20_MPS = {"off": 0.0, "light": 15 * 0.514444, "moderate": 30 * 0.514444, "severe": 45 * 0.514444}
 TURB_REF_ALT_M = 6.096  # 20 ft
-REF_REFRESH_M = 100.0
+REF_REFRESH_M = 300.0  # the linearisation's error there is 2 cm, against the GPS's metres
 STARTS = ("air", "takeoff")
 # Catapult or hand launch from the home point on the shore (JSBSim's ground plane, at 0 ft, is the sea
 # level): released wings level at 3 m with 1.25 x the 12 m/s stall speed, then the TAKEOFF climb-out.
@@ -250,7 +250,8 @@ class JSBSimFlight(AutopilotFlight):
         self._last_latlon = (lat, lon)
         self._next_wind_s = self.wind_update_s
         self._energy_home_wh = 0.0
-        self._update_energy_home(start_east_m, start_north_m)
+        self._home_latlon = tuple(float(v) for v in frame.to_latlon(*self.home))
+        self._update_energy_home(start_east_m, start_north_m, lat, lon)
         self._complete_signalled = False
         self._exhausted = False
         self.roll_override_rad: float | None = None  # tests and manoeuvres: hold this bank instead of L1
@@ -301,13 +302,16 @@ class JSBSimFlight(AutopilotFlight):
         w20 = max(math.hypot(e, n), TURBULENCE_W20_MPS[self.turbulence])
         ac.put(self.fdm, "atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps", w20 / FT)
 
-    def _update_energy_home(self, east_m: float, north_m: float) -> None:
-        """Energy home against the mean forecast wind at the aircraft, halfway and over home."""
+    def _update_energy_home(self, east_m: float, north_m: float, lat: float, lon: float) -> None:
+        """Energy home against the mean forecast wind at the aircraft (at lat, lon), halfway and over home.
+
+        The halfway sample is taken at the mean of the two ends' lat/lon (3.6 m from the local frame's
+        midpoint 11 km out, nothing for a wind sample), so no projection runs here."""
         he, hn = self.home
+        hla, hlo = self._home_latlon
         we = wn = 0.0
-        for f in (0.0, 0.5, 1.0):
-            la, lo = self.frame_ref.to_latlon(east_m + f * (he - east_m), north_m + f * (hn - north_m))
-            e, n = self._wind(float(la), float(lo), self.altitude_m)
+        for la, lo in ((lat, lon), (0.5 * (lat + hla), 0.5 * (lon + hlo)), (hla, hlo)):
+            e, n = self._wind(la, lo, self.altitude_m)
             we += e / 3.0
             wn += n / 3.0
         self._energy_home_wh = _energy.energy_to_home_wh(east_m, north_m, he, hn, self.airspeed_mps, we, wn,
@@ -366,7 +370,7 @@ class JSBSimFlight(AutopilotFlight):
                 self._set_wn(wn / FT)
                 if self.turbulence != "off":
                     self._set_turb_wind(lat, lon)
-                self._update_energy_home(s.east_m, s.north_m)
+                self._update_energy_home(s.east_m, s.north_m, lat, lon)
             ap.failsafes(s, self.energy_left_wh, self._energy_home_wh)
             if ap.home_reached:
                 self._end(reason=f"{ap.commander.rtl_reason}: returned home")
