@@ -152,8 +152,8 @@ def cmd_demo(args) -> int:
     args.scenario = str(data_dir("scenarios") / "demo.toml")
     args.planner = args.flight = args.seed = args.mavlink = args.realtime = None
     args.no_map = False
-    print("cosim demo: drifting the demo scenario with OpenDrift and searching it (first start loads "
-          "OpenDrift and its landmask, about 20 s)...")
+    print("cosim demo: drifting the demo scenario with OpenDrift and searching it (a start loads OpenDrift "
+          "and its landmask, about 15 s; the very first also compiles the simulation's kernels, 15 s more)...")
     return cmd_run(args)
 
 

@@ -11,7 +11,7 @@ Sensors, each with noise drawn only from the numpy Generator passed in:
   * IMU accelerometer: the aircraft's specific force in body axes f_b (JSBSim: g (Nx, Ny, -Nz) at the
     CG), measured as f_m = f_b + b + w, with a constant bias b ~ N(0, sigma_b^2) per axis drawn once per
     flight (a calibrated MEMS part, sigma_b 0.05 m/s^2 = 5 mg) and white noise w (sigma 0.1 m/s^2 per
-    20 Hz sample). AHRS attitude: truth plus white noise (sigma 0.5 deg).
+    guidance-tick sample, 10 Hz). AHRS attitude: truth plus white noise (sigma 0.5 deg).
   * GPS at 5 Hz: position (sigma 1.5 m horizontal, 3 m vertical) and velocity (0.1 m/s); a u-blox
     M8-class receiver.
   * Barometer sampled every guidance tick: height, sigma 0.5 m (averaged over the GPS interval).
