@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numba import njit
+
+from cosim.jit import jit
 
 
 def nadir_footprint_side_m(altitude_m: float, fov_deg: float) -> float:
@@ -246,7 +247,7 @@ def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfo
     return region + [east_m, north_m], bore, True, range_m
 
 
-@njit(cache=True)
+@jit()
 def _ray_corners(rays, horizontal, east_m, north_m, alt_m, range_m):
     """Where the four rays (rows north, east, down) meet the sea, rows (east, north), and whether all of
     them do within range. Compares h |d_hor| <= R d_down rather than dividing, so a ray at the horizon
@@ -261,7 +262,7 @@ def _ray_corners(rays, horizontal, east_m, north_m, alt_m, range_m):
     return out, True
 
 
-@njit(cache=True)
+@jit()
 def _hull(p):
     """Andrew's monotone chain on rows (east, north): the hull, counter-clockwise, collinear points
     dropped. Sort by (east, north) (stable, so of equal points the first is kept), build the lower and
@@ -316,7 +317,7 @@ def convex_hull_en(points) -> np.ndarray:
 # float and numpy code it replaced (numba fuses no multiply-adds without fastmath), so the footprints and
 # the sets inside are bit for bit the same.
 
-@njit(cache=True)
+@jit()
 def _polygon_setup(v):
     """A convex polygon's vertices counter-clockwise (a copy of rows v, reversed if they ran clockwise),
     twice its area, its kernel array (above) and whether it is convex (every turn left, to 1e-9 of the
@@ -363,7 +364,7 @@ def _polygon_setup(v):
     return w, area2, g, convex
 
 
-@njit(cache=True)
+@jit()
 def _coverage_geometry(before, now):
     """One frame's NewCoverage in one call: the hull of both frames' corners and the previous footprint,
     each as `_polygon_setup`, and the NewCoverage's kernel array and split."""
@@ -383,7 +384,7 @@ _NOT_CONVEX = "PolygonFootprint needs a convex polygon; take convex_hull_en(corn
 _KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _mark_convex(e, n, g, lo, hi, flag):
     """flag[q] = whether (e[q], n[q]) is in the open interior of the polygon g[lo:hi]. Edge by edge over
     all the points, every comparison made: the loops vectorise, and near a footprint a point is inside
@@ -397,7 +398,7 @@ def _mark_convex(e, n, g, lo, hi, flag):
             flag[q] &= e[q] * nx + n[q] * ny > c
 
 
-@njit(cache=True)
+@jit()
 def _inside(e, n, g, split):
     """The test: whether each (e[q], n[q]) (float64) is in the first polygon of `g` and not in the
     second, if there is one; uint8 flags."""
@@ -411,14 +412,14 @@ def _inside(e, n, g, split):
     return inside
 
 
-@njit(cache=True)
+@jit()
 def _point_inside(e, n, g, split):
     pt_e, pt_n = np.empty(1), np.empty(1)
     pt_e[0], pt_n[0] = e, n
     return _inside(pt_e, pt_n, g, split)[0] == 1
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _prefilter_box(g, rows):
     """The footprint's box widened by a relative 1e-6 (more than float32's rounding) and rounded to the
     rows' precision, so comparing positions in that precision keeps every particle the float64 box keeps."""
@@ -427,7 +428,7 @@ def _prefilter_box(g, rows):
             real(g[2] - 1e-6 * abs(g[2]) - 1e-30), real(g[3] + 1e-6 * abs(g[3]) + 1e-30))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _inside_of(e0, n0, e1, n1, f, candidates, count, g, split):
     """The exact stage: those of the first `count` candidates (indices into the rows) inside at f, in
     the candidates' order."""
@@ -445,7 +446,7 @@ def _inside_of(e0, n0, e1, n1, f, candidates, count, g, split):
     return out[:m]
 
 
-@njit(cache=True)
+@jit()
 def _indices_inside(e0, n0, e1, n1, frac, g, split):
     """Indices j with p_j = p0_j + frac (p1_j - p0_j) inside (`_inside`), ascending.
 
@@ -490,7 +491,7 @@ _TILE_PARTICLES = 64
 _TILE_SUBINTERVALS = 16  # a power of two, so the sub-interval ends s / S are exact in float32
 
 
-@njit(cache=True)
+@jit()
 def _tile_cloud(e0, n0, e1, n1, per_tile, subintervals):
     """Tiles of `per_tile` particles: sorted into strips by east at mid-interval, each strip by north;
     returns (order, starts, boxes [subinterval, tile, (e lo, e hi, n lo, n hi)])."""
@@ -539,7 +540,7 @@ def _tile_cloud(e0, n0, e1, n1, per_tile, subintervals):
     return order, starts, boxes
 
 
-@njit(cache=True)
+@jit()
 def _indices_inside_tiled(e0, n0, e1, n1, order, starts, boxes, frac, g, split):
     """`_indices_inside` over the tiles whose box for frac's sub-interval meets the footprint's box;
     frac in [0, 1]. e0 .. n1 are in tile order; the indices returned are the original ones, ascending."""

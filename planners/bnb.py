@@ -218,12 +218,14 @@ def _kernel():
     global _compiled
     if _compiled is None:
         try:
-            import numba
+            import numba  # noqa: F401 - only whether it is there
         except ImportError:  # correct but about 1000 times slower
             warnings.warn("numba not installed: the branch and bound runs in pure Python", RuntimeWarning)
             _compiled = _branch_and_bound
         else:
-            _compiled = numba.njit(cache=True, nogil=True)(_branch_and_bound)
+            from cosim.jit import jit
+
+            _compiled = jit(nogil=True)(_branch_and_bound)
     return _compiled
 
 

@@ -29,16 +29,17 @@ is left to the GPS velocity updates (over 0.2 s it moves the position by b dt^2 
 by sigma_u.
 
 Steady state: F, B, Q, H and R are constant while the fix interval is, so the covariance recursion (the
-Riccati equation, which does not depend on the measurements) converges to a fixed P and gain K (here within
-about two minutes of flight: the relative change of P halves every 5 s). Once filterpy's posterior P
-changes by less than STEADY_RTOL (relative) from one fix to the next, the filter keeps that P and K and
-each fix only does x = F x + B u; x += K (z - H x): what filterpy would compute to within that tolerance
-(an hour's flight differs by < 1e-7 m, tests/test_autopilot.py), at a fifth of the cost. kf.x then holds
-the posterior of the last full update and `x_post` the current one. A change of the fix interval goes
-back to the full filterpy recursion until it converges again.
+Riccati equation, which does not depend on the measurements) converges to a fixed P and gain K (here
+within about two minutes of flight: the relative change of P halves every 5 s). Once filterpy's
+posterior P changes by less than STEADY_RTOL (relative) from one fix to the next, the filter keeps that
+P and K and each fix only does x = F x + B u; x += K (z - H x): what filterpy would compute to within
+that tolerance (an hour's flight at 10 Hz differs by < 1e-6 m; tests/test_autopilot.py checks ten
+minutes), at a fifth of the cost. kf.x then holds the posterior of the last full update and `x_post`
+the current one. A change of the fix interval goes back to the full filterpy recursion until it
+converges again; steady_rtol = 0 keeps the full recursion throughout.
 
 Noise: standard normals are drawn from the Generator in blocks of NOISE_BLOCK and consumed in order, so
-the same seed gives the same flight.
+the same seed gives the same flight (and the same numbers as drawing them one call at a time).
 
 Speed: the per-tick sensor models and dead reckoning (`_imu_tick`) and the steady-gain fix (`_steady_fix`)
 are compiled with numba; filterpy runs the fixes until the gain has converged.
@@ -49,16 +50,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from cosim.autopilot import NavState
+from cosim.jit import jit
 
 G = 9.80665
 STEADY_RTOL = 1e-9  # relative change of P between fixes below which the gain is frozen
 NOISE_BLOCK = 4096
 
 
-@njit(cache=True)
+@jit()
 def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
     """C_nb = Rz(psi) Ry(theta) Rx(phi): body (forward, right, down) to north/east/down, as row tuples."""
     cf, sf = math.cos(roll_rad), math.sin(roll_rad)
@@ -69,7 +70,7 @@ def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[tupl
             (-st, sf * ct, cf * ct))
 
 
-@njit(cache=True)
+@jit()
 def accel_enu_from_specific_force(f_body, roll_rad: float, pitch_rad: float,
                                   yaw_rad: float) -> tuple[float, float, float]:
     """Kinematic acceleration (east, north, up) from the body specific force: a_ned = C_nb f_b + (0, 0, g)."""
@@ -90,7 +91,7 @@ def specific_force_from_accel_enu(a_enu, roll_rad: float, pitch_rad: float,
     return tuple(c[0][i] * v[0] + c[1][i] * v[1] + c[2][i] * v[2] for i in range(3))
 
 
-@njit(cache=True)
+@jit()
 def _imu_tick(z, i, roll, pitch, yaw, alt_m, airspeed_mps, f0, f1, f2, bias, sig, x, u_prev, u_sum, acc, dt,
               integrate):
     """One tick of the sensor models and the dead reckoning (compiled: it runs every guidance tick).
@@ -119,7 +120,7 @@ def _imu_tick(z, i, roll, pitch, yaw, alt_m, airspeed_mps, f0, f1, f2, bias, sig
     return x[0], x[1], x[2], x[3], x[4], x[5], airspeed_mps + sas * z[i + 7], r, p, y
 
 
-@njit(cache=True)
+@jit()
 def _steady_fix(x_post, x, K, z, i, true_x, sig_gps, u_sum, acc, t):
     """A fix with the frozen gain K (6 x 7): predict x_post over the interval t with the interval's mean
     acceleration, update with the GPS fix (true_x (e, n, h, ve, vn, vh) plus sig_gps (pos, alt, vel) times
@@ -209,8 +210,8 @@ class GpsImuKalman:
         """Index of the next k standard normals of this filter's stream in self._z (drawn NOISE_BLOCK at a
         time)."""
         i = self._zi
-        if i + k > len(self._z):
-            self._z = self.rng.standard_normal(NOISE_BLOCK)
+        if i + k > len(self._z):  # the unused end of the block comes first: one unbroken stream
+            self._z = np.concatenate((self._z[i:], self.rng.standard_normal(NOISE_BLOCK)))
             i = 0
         self._zi = i + k
         return i
@@ -272,7 +273,7 @@ class GpsImuKalman:
         self._fix_R[6, 6] = self._baro_var_m2 / n
         kf.update(z, R=self._fix_R, H=self._fix_H)
         self.full_updates += 1
-        if np.abs(kf.P - p_before).max() <= self.steady_rtol * np.abs(kf.P).max():
+        if self.steady_rtol > 0 and np.abs(kf.P - p_before).max() <= self.steady_rtol * np.abs(kf.P).max():
             self._K_ss = kf.K.copy()
         self.x_post[:] = kf.x
         self._x[:] = kf.x

@@ -57,13 +57,14 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from cosim.jit import jit
 
 G = 9.80665
 _HALF_PI = 0.5 * math.pi
 
 
-@njit(cache=True)
+@jit()
 def wrap_pi(a: float) -> float:
     """Angle wrapped into [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -88,13 +89,13 @@ def l1_distance_m(groundspeed_mps: float, p: L1Params = L1Params()) -> float:
     return p.damping * p.period_s * max(groundspeed_mps, 1.0) / math.pi
 
 
-@njit(cache=True)
+@jit()
 def bank_from_accel(a_lat_mps2: float, bank_max_rad: float) -> float:
     b = math.atan(a_lat_mps2 / G)
     return max(-bank_max_rad, min(bank_max_rad, b))
 
 
-@njit(cache=True)
+@jit()
 def _l1_track(prev_e, prev_n, next_e, next_n, pos_e, pos_n, vel_e, vel_n, period_s, damping, bank_max_rad):
     vg = math.hypot(vel_e, vel_n)
     vg_eff = max(vg, 1.0)
@@ -132,7 +133,7 @@ def l1_track(prev_e: float, prev_n: float, next_e: float, next_n: float, pos_e: 
                                      p.bank_max_rad))
 
 
-@njit(cache=True)
+@jit()
 def _l1_loiter(ctr_e, ctr_n, radius_m, direction, pos_e, pos_n, vel_e, vel_n, period_s, damping, bank_max_rad,
                loiter_tau_s):
     vg = max(math.hypot(vel_e, vel_n), 1.0)
@@ -187,8 +188,16 @@ class TecsParams:
     k_roll_pitch: float = 0.06  # nose-up per (1/cos(phi) - 1), rad: the higher alpha of a banked turn
 
     def as_array(self) -> np.ndarray:
-        """The parameters in field order, as the compiled TECS step takes them."""
+        """The parameters in field order, as the compiled TECS step takes them (`_TECS_ORDER`)."""
         return np.array([getattr(self, f.name) for f in fields(self)], dtype=float)
+
+
+# the order `_tecs` unpacks its parameter array in; checked against TecsParams' fields at import
+_TECS_ORDER = ("tau_h_s", "tau_v_s", "climb_max_mps", "sink_max_mps", "accel_max_mps2", "thr_cruise", "thr_min",
+               "thr_max", "edot_max", "k_thr", "ki_thr", "k_roll_thr", "pitch_trim_rad", "k_pitch", "ki_pitch",
+               "pitch_max_rad", "pitch_min_rad", "k_roll_pitch")
+if tuple(f.name for f in fields(TecsParams)) != _TECS_ORDER:
+    raise ImportError("TecsParams' fields no longer match the order _tecs unpacks them in (_TECS_ORDER)")
 
 
 class TecsState(NamedTuple):
@@ -203,7 +212,7 @@ class TecsOutput(NamedTuple):
     edot_err: float
 
 
-@njit(cache=True)
+@jit()
 def _tecs(h_sp_m, v_sp_mps, h_m, hdot_mps, v_mps, vdot_mps2, roll_rad, dt_s, i_thr, i_pitch, p, hdot_ff_mps,
           vdot_ff_mps2):
     (tau_h_s, tau_v_s, climb_max_mps, sink_max_mps, accel_max_mps2, thr_cruise, thr_min, thr_max, edot_max,
