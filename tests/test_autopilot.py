@@ -171,6 +171,20 @@ def test_health_of_decides_as_check_failure_does():
         assert a == expected and k >= len(samples) - 15  # the short excursions before did not end it
 
 
+def test_kalman_noise_is_one_unbroken_stream_of_the_generator():
+    # the sensor models draw 8 normals a tick and 6 a fix from blocks: together the same numbers, in the
+    # same order, as drawing them one call at a time
+    f = est.make("kalman", np.random.default_rng(9), 0.1)
+    ref = np.random.default_rng(9)
+    ref.normal(0.0, 0.05, 3)  # the accelerometer bias, drawn first
+    got = []
+    for k in range(2000):  # three blocks and more
+        n = 6 if k % 3 == 2 else 8
+        i = f._take(n)
+        got.extend(f._z[i:i + n])
+    assert np.array_equal(np.array(got), ref.standard_normal(len(got)))
+
+
 def test_steady_state_gain_gives_what_the_full_filterpy_recursion_gives():
     def fly(rtol):
         f = est.make("kalman", np.random.default_rng(3), 0.1)

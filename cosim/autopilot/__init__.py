@@ -139,15 +139,17 @@ class Autopilot:
             self.commander.mode = _cmd.LOITER
         # the compiled L1 and TECS steps, called directly (l1_track / tecs are their typed faces)
         p = self.l1
+        # (floats: a mission's integer or numpy coordinates would each compile another specialisation)
         if sp.kind == "track":
-            _, bank, self.crosstrack_m, _ = _l1_track(sp.prev_e, sp.prev_n, sp.next_e, sp.next_n, s.east_m,
-                                                      s.north_m, s.vel_e_mps, s.vel_n_mps, p.period_s, p.damping,
-                                                      p.bank_max_rad)
+            _, bank, self.crosstrack_m, _ = _l1_track(float(sp.prev_e), float(sp.prev_n), float(sp.next_e),
+                                                      float(sp.next_n), s.east_m, s.north_m, s.vel_e_mps,
+                                                      s.vel_n_mps, p.period_s, p.damping, p.bank_max_rad)
         else:
-            _, bank, self.crosstrack_m, _ = _l1_loiter(sp.next_e, sp.next_n, sp.radius_m, float(sp.direction),
-                                                       s.east_m, s.north_m, s.vel_e_mps, s.vel_n_mps, p.period_s,
-                                                       p.damping, p.bank_max_rad, p.loiter_tau_s)
-        thr, pitch = self._tecs_step(sp.alt_m, s, dt_s, shaped=True)
+            _, bank, self.crosstrack_m, _ = _l1_loiter(float(sp.next_e), float(sp.next_n), float(sp.radius_m),
+                                                       float(sp.direction), s.east_m, s.north_m, s.vel_e_mps,
+                                                       s.vel_n_mps, p.period_s, p.damping, p.bank_max_rad,
+                                                       p.loiter_tau_s)
+        thr, pitch = self._tecs_step(float(sp.alt_m), s, dt_s, shaped=True)
         lim = self.limits.bank_max_rad
         return AttitudeSetpoint(max(-lim, min(lim, bank)), pitch, thr), reached
 

@@ -56,7 +56,7 @@ class PointMassFlight(AutopilotFlight):
     def __init__(self, frame: LocalFrame, start_time: datetime, forcing, airspeed_mps: float = 18.0,
                  altitude_m: float = 100.0, endurance_s: float = 7200.0, footprint_fn=None,
                  rng: np.random.Generator | None = None, turbulence: str = "off",
-                 area_half_size_m: float | None = None, physics_hz: int = 120, guidance_hz: int = 20,
+                 area_half_size_m: float | None = None, physics_hz: int = 120, guidance_hz: int = 10,
                  frame_hz: int = 2, start: str = "air", start_east_m: float = 0.0, start_north_m: float = 0.0,
                  start_heading_deg: float = 0.0, home: tuple[float, float] = (0.0, 0.0),
                  estimator: str = "truth", loiter_radius_m: float = LOITER_RADIUS_M,
