@@ -167,8 +167,6 @@ class GpsImuKalman:
         self.rng = rng
         self.dt_s = dt_s
         self.gps_period_s = 1.0 / gps_hz
-        self.sig = (gps_pos_sigma_m, gps_alt_sigma_m, gps_vel_sigma_mps, baro_sigma_m, airspeed_sigma_mps,
-                    attitude_sigma_rad, accel_noise_mps2)
         self.accel_bias_mps2 = tuple(float(b) for b in rng.normal(0.0, accel_bias_sigma_mps2, 3))
         kf = KalmanFilter(dim_x=6, dim_z=6, dim_u=3)
         i3 = np.eye(3)
