@@ -347,6 +347,12 @@ def run_dask_campaign(variants: list[Variant], runs: int, planner_names: list[st
 
         own_client = client is None
         cluster = None
+        if any(f != "grid" for f in flights):
+            # compile (or load) the flying models' kernels here first: on a fresh install the workers then
+            # load numba's cache instead of each compiling the same kernels at once
+            from cosim.loop import warm_kernels
+
+            warm_kernels()
         if own_client:
             client, cluster = _open_client(scheduler, workers)
         bar = None

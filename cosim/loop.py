@@ -343,6 +343,37 @@ def _make_model(sc: Scenario, instance: _drift.Instance, flight: str, grid: Cell
                        start=sc.uav.start, home=home, estimator=sc.uav.estimator, bank_max_deg=sc.uav.bank_max_deg)
 
 
+def warm_kernels() -> None:
+    """Compile, or load from numba's disk cache, the kernels a flying run uses, in this process.
+
+    A short JSBSim flight with the Kalman estimator (past the freeze of its gain) and the camera, a loiter
+    at its end, and one sensing pass over a tiled cloud of float32 particles, as the drift stores them.
+    A campaign calls it before its workers start, so on a fresh install one process compiles (about 15 s)
+    and the workers load the cache instead of all compiling at once."""
+    from datetime import datetime, timezone
+
+    from cosim.flight.jsbsim import JSBSimFlight
+    from cosim.geo import LocalFrame
+    from cosim.sensor import TiledCloud
+
+    camera = Camera(53.13, 53.13)
+    model = JSBSimFlight(LocalFrame(54.0, 7.0), datetime(2024, 6, 1, tzinfo=timezone.utc), None,
+                         estimator="kalman", footprint_fn=coverage_footprint_fn(camera),
+                         rng=np.random.default_rng(0))
+    model.set_waypoints([Waypoint(0.0, 1000.0)])
+    frame = model.frame()
+    for _ in range(400):  # 200 s: the leg, then circling its end
+        frame = model.step() or frame
+    rng = np.random.default_rng(0)
+    e0, n0 = (np.ascontiguousarray(frame.east_m + rng.normal(0.0, 80.0, (2, 1000))[i], dtype=np.float32)
+              for i in range(2))
+    cloud = TiledCloud(e0, n0, e0 + np.float32(5.0), n0 + np.float32(5.0))
+    fp = frame.footprint
+    fp.indices_inside_tiled(cloud, 0.5)
+    fp.contains_point(frame.east_m, frame.north_m)
+    fp.contains(e0.astype(float), n0.astype(float))
+
+
 def _pos(belief: Belief) -> float:
     """Probability of success of the search flown so far, by the belief: 1 - the mean remaining mass.
 

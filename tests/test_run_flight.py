@@ -80,3 +80,40 @@ def test_flying_models_find_a_target_on_the_path(flight):
     cols = {"roll_rad", "pitch_rad", "energy_left_wh"}
     assert cols <= set(res.track) and len(res.footprints) == len(res.track["t_s"])
     assert res.summary()["energy_used_wh"] > 0
+
+
+WARM_CHECK = """
+import sys
+sys.path.insert(0, {tests!r})
+import numba
+from cosim import loop, sensor
+from cosim.autopilot import estimator, guidance
+from conftest import make_scenario
+
+def signatures():
+    return {{(m.__name__, n): len(d.signatures) for m in (sensor, guidance, estimator) for n, d in vars(m).items()
+             if isinstance(d, numba.core.registry.CPUDispatcher)}}
+
+loop.warm_kernels()
+before = signatures()
+sc = make_scenario(targets={{"distance_m": None, "positions": [{{"lat_deg": 53.76, "lon_deg": 7.19}}],
+                            "spread_m": 0.0, "particles": 50}},
+                   forcing={{"current": "constant", "wind": "constant"}}, search={{"planner": "spiral", "flight": "jsbsim"}})
+res = loop.run(sc)
+assert res.metrics.found == [True]
+after = signatures()
+print({{k: (before[k], after[k]) for k in after if after[k] != before[k]}})
+"""
+
+
+def test_warm_kernels_leaves_nothing_for_a_run_to_compile():
+    # in a fresh process, so that no earlier test has compiled the kernels already
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tests = str(Path(__file__).parent)
+    out = subprocess.run([sys.executable, "-c", WARM_CHECK.format(tests=tests)], capture_output=True, text=True,
+                         timeout=300, cwd=str(Path(tests).parent))
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "{}"  # no kernel gained a compiled signature in the run
