@@ -330,3 +330,16 @@ def test_altitude_step_of_30_m_is_flown_smoothly_within_the_climb_limit():
     rate = np.diff(h) * 2.0
     assert rate.max() < m.autopilot.tecs_params.climb_max_mps + 0.3
     assert abs(h[-1] - (H + 30.0)) < 2.0 and h.max() < H + 32.0
+
+
+def test_new_tecs_parameters_reach_the_compiled_step_and_the_altitude_shaper():
+    from dataclasses import replace
+
+    m = jsb()
+    slow = replace(m.autopilot.tecs_params, climb_max_mps=1.0)
+    m.autopilot.tecs_params = slow  # after construction: must not leave the old climb limit behind
+    m.set_waypoints([Waypoint(0.0, 600.0), Waypoint(0.0, 5000.0, alt_m=H + 30.0)])
+    frames = fly(m, 60.0)
+    rate = np.diff([f.alt_m for f in frames]) * 2.0
+    assert rate.max() < slow.climb_max_mps + 0.3  # the default limit (2.5 m/s) would climb at about 2 m/s
+    assert rate.max() > 0.5 * slow.climb_max_mps

@@ -68,8 +68,6 @@ class Autopilot:
         self.home = (float(home[0]), float(home[1]))
         self.area_half_size_m = area_half_size_m
         self.l1 = replace(l1, bank_max_rad=min(l1.bank_max_rad, limits.bank_max_rad))
-        self.tecs_params = tecs_params
-        self._tecs_arr = tecs_params.as_array()
         self.limits = limits
         self.navigator = Navigator(altitude_m, self.home[0], self.home[1], loiter_radius_m)
         self.commander = _cmd.Commander()
@@ -84,6 +82,19 @@ class Autopilot:
         self.speed_shaper = SetpointShaper(AIRSPEED_LIMITS)
         self.alt_shaper.reset(altitude_m)
         self.speed_shaper.reset(airspeed_mps)
+        self.tecs_params = tecs_params  # also the compiled step's parameter array
+
+    @property
+    def tecs_params(self) -> TecsParams:
+        return self._tecs_params
+
+    @tecs_params.setter
+    def tecs_params(self, params: TecsParams) -> None:
+        # the compiled TECS step reads an array and the altitude shaper the climb/sink limits: both follow here,
+        # so new parameters reach every part of the autopilot, not only the climb-out (which reads them live)
+        self._tecs_params = params
+        self._tecs_arr = params.as_array()
+        self.alt_shaper.set_limits(altitude_limits(params))
 
     def start_takeoff(self, east_m: float, north_m: float, heading_rad: float) -> None:
         """Climb out from a launch at (east, north) on heading_rad; the mission follows at altitude."""

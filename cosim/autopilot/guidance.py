@@ -283,19 +283,23 @@ class SetpointShaper:
     def __init__(self, limits: ShaperLimits):
         from ruckig import InputParameter, Ruckig, Trajectory
 
-        self.limits = limits
         self._otg = Ruckig(1)
         self._inp = InputParameter(1)
-        self._inp.max_velocity = [limits.rate_max]
-        self._inp.min_velocity = [-limits.rate_min]
-        self._inp.max_acceleration = [limits.acc_max]
-        self._inp.max_jerk = [limits.jerk_max]
+        self.set_limits(limits)
         self._traj = Trajectory(1)
         self._target: float | None = None
         self._t0 = 0.0
         self._state = (0.0, 0.0, 0.0)
         self._moving = False
         self.solves = 0
+
+    def set_limits(self, limits: ShaperLimits) -> None:
+        """New rate, acceleration and jerk limits, used from the next setpoint change on."""
+        self.limits = limits
+        self._inp.max_velocity = [limits.rate_max]
+        self._inp.min_velocity = [-limits.rate_min]
+        self._inp.max_acceleration = [limits.acc_max]
+        self._inp.max_jerk = [limits.jerk_max]
 
     def reset(self, value: float) -> None:
         """Hold value with no motion (a start, or a mode that flies its own setpoint)."""
