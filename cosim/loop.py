@@ -22,7 +22,7 @@ from cosim.geo import CellGrid
 from cosim.mission import merge_legs
 from cosim.metrics import RunMetrics, cookie_cutter_bound
 from cosim.scenario import Scenario, ScenarioError, make_planner
-from cosim.sensor import Camera, Detector, TiledCloud, coverage_footprint_fn
+from cosim.sensor import BeliefCoverage, Camera, Detector, coverage_footprint_fn
 from planners.base import Limits, Plan, TargetView, VehicleState, View, Waypoint
 
 G0_MPS2 = 9.80665
@@ -199,28 +199,15 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
     n_plans = 0
     labels: list[tuple[float, str]] = []
 
-    clouds: dict[int, tuple[int, TiledCloud]] = {}  # target -> (drift interval, its particles in tiles)
+    coverage = BeliefCoverage(result)  # camera footprints test the particles in tiles of the drift interval
 
     def sense(frame: Frame, frame_dt_s: float) -> bool:
         """Apply one frame to the belief and the truth; True if something was found."""
         found_now = False
         fp, t_s = frame.footprint, frame.t_s
-        # The camera footprints (sensor.NewCoverage) test a target's particles in tiles of the current
-        # drift interval, interpolating only the few near the footprint; any other footprint (the grid's
-        # cells) takes the positions.
-        tiled = hasattr(fp, "indices_inside_tiled")
-        if tiled:
-            i, frac = result.bracket(t_s)
+        point_test = hasattr(fp, "contains_point")  # camera footprints test one point without numpy
         for k in belief.active():
-            if tiled:
-                cloud = clouds.get(k)
-                if cloud is None or cloud[0] != i:
-                    cloud = clouds[k] = (i, TiledCloud(*result.rows(k, i)))
-                inside = fp.indices_inside_tiled(cloud[1], frac)
-                seen = inside.size > 0
-            else:
-                inside = fp.contains(*result.positions(k, t_s))
-                seen = inside.any()
+            inside, seen = coverage.covered(k, fp, t_s)
             if seen:
                 # Effort counts for a target only in frames that see some of its particles: a frame that
                 # sees none removes none of its probability (so the bound stays a bound, and tight).
@@ -228,7 +215,7 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
                 area_on_scene[k] += fp.area_m2
                 belief.observe(k, inside, pod)
             te, tn = result.truth(k, t_s)
-            if detector.detect(fp.contains_point(te, tn) if tiled else bool(fp.contains(te, tn))):
+            if detector.detect(fp.contains_point(te, tn) if point_test else bool(fp.contains(te, tn))):
                 belief.retire(k)
                 finds.append(Find(k, frame.t_s, te, tn))
                 found_now = True

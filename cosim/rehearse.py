@@ -60,7 +60,7 @@ def rehearse(plan_path, scenario: Scenario, out_dir=None, *, map_png: bool = Tru
     from cosim.flight.jsbsim import JSBSimFlight
     from cosim.mavlink.layer import MavlinkMissionLayer
     from cosim.mission import POSITION_COMMANDS, items_to_waypoints
-    from cosim.sensor import Camera, coverage_footprint_fn
+    from cosim.sensor import BeliefCoverage, Camera, coverage_footprint_fn
 
     wall0 = time.perf_counter()
     items, fence, rally, home, warnings = load_items(plan_path)
@@ -108,11 +108,12 @@ def rehearse(plan_path, scenario: Scenario, out_dir=None, *, map_png: bool = Tru
     belief = Belief([sc.targets.particles] * n_targets)
     pof_t_s = [0.0] * n_targets  # when the last weight was removed: the time the plan took to reach its POS
 
+    coverage = BeliefCoverage(result)
+
     def sense(fr) -> None:
         for k in range(n_targets):
-            e, n = result.positions(k, fr.t_s)
-            inside = fr.footprint.contains(e, n)
-            if inside.any():
+            inside, seen = coverage.covered(k, fr.footprint, fr.t_s)
+            if seen:
                 belief.observe(k, inside, pod)
                 pof_t_s[k] = fr.t_s
 
@@ -143,7 +144,8 @@ def rehearse(plan_path, scenario: Scenario, out_dir=None, *, map_png: bool = Tru
         layer.close()
     e_left = model.energy_left_wh
     cap = model.battery.energy_wh
-    pof = [round(1.0 - belief.mass(k), 6) for k in range(n_targets)]
+    # (at least 0: a weight sum of 10,000 particles can round a hair above 1 and print as -0.0)
+    pof = [max(0.0, round(1.0 - belief.mass(k), 6)) for k in range(n_targets)]
     end_reason = model.end_reason if model.exhausted else "completed"
     report = {
         "plan": str(plan_path), "scenario": sc.name, "duration_s": round(f.t_s, 2),

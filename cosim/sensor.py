@@ -588,6 +588,31 @@ class TiledCloud:
         self.tiled_rows = tuple(a[self.order] for a in self.rows)
 
 
+class BeliefCoverage:
+    """Which of each target's belief particles a footprint covers, over a drift result (`DriftResult`).
+
+    A camera footprint (one with `indices_inside_tiled`) tests the particles in tiles of the current drift
+    interval, interpolating only the few near it; the tiles are made once per target and interval. Any other
+    footprint (the grid's cells) tests all the interpolated positions."""
+
+    def __init__(self, result):
+        self._result = result
+        self._clouds: dict[int, tuple[int, TiledCloud]] = {}  # target -> (drift interval, its tiles)
+
+    def covered(self, k: int, fp, t_s: float):
+        """(inside, seen): target k's particles inside fp at t_s (indices, or a mask for untiled footprints),
+        and whether there are any; `inside` is what `Belief.observe` takes."""
+        if hasattr(fp, "indices_inside_tiled"):
+            i, frac = self._result.bracket(t_s)
+            cloud = self._clouds.get(k)
+            if cloud is None or cloud[0] != i:
+                cloud = self._clouds[k] = (i, TiledCloud(*self._result.rows(k, i)))
+            inside = fp.indices_inside_tiled(cloud[1], frac)
+            return inside, inside.size > 0
+        inside = fp.contains(*self._result.positions(k, t_s))
+        return inside, bool(inside.any())
+
+
 class _ConvexTest:
     """The tests of a convex footprint (PolygonFootprint) or of a frame's new coverage (NewCoverage), all
     through the same compiled test (`_inside`) on `_kernel` = (the footprint's array, split)."""

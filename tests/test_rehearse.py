@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import replace
 
 import pytest
@@ -60,6 +61,8 @@ def test_rehearse_reports_the_probability_of_finding_that_grows_with_the_search(
     assert 0.0 < short["probability_of_finding"] <= 1.0
     assert long["probability_of_finding"] > short["probability_of_finding"] + 0.05
     assert far["probability_of_finding"] < 0.01
+    assert all(0.0 <= p <= 1.0 and math.copysign(1.0, p) > 0 for r in (short, long, far)
+               for p in r["probability_of_finding_per_target"])  # never a negative zero
     assert short["probability_of_finding_per_target"][0] == short["probability_of_finding"]
     assert short["items_reached"] == 4 and short["energy_used_wh"] > 0 and short["area_swept_km2"] > 0
     out = tmp_path / "short"
@@ -95,3 +98,19 @@ def test_rehearse_rejects_a_bad_plan(tmp_path):
     p.write_text("{")
     with pytest.raises(ScenarioError):
         rehearse(p, make_scenario())
+
+
+def test_rehearsal_tiles_give_what_testing_every_particle_gives(drifted, tmp_path, monkeypatch):
+    # rehearsal senses through the run loop's tiled particle test (sensor.BeliefCoverage); with the tiles
+    # taken away it tests every interpolated particle: the same probability, to the last digit
+    from cosim import sensor
+
+    sc, inst, dr = drifted
+    e, n = dr.positions(0, 300.0)
+    ce, cn = float(e.mean()), float(n.mean())
+    plan = _plan(tmp_path / "p.plan", inst, (ce, cn - 1000.0), _lawnmower(ce, cn, 3))
+    tiled = rehearse(plan, sc, None, instance=inst, drift_result=dr, map_png=False)
+    monkeypatch.delattr(sensor._ConvexTest, "indices_inside_tiled")
+    every = rehearse(plan, sc, None, instance=inst, drift_result=dr, map_png=False)
+    assert tiled["probability_of_finding"] > 0.1
+    assert tiled["probability_of_finding_per_target"] == every["probability_of_finding_per_target"]
