@@ -169,9 +169,84 @@ def test_write_exports_writes_every_file(tmp_path):
     write_exports(result, tmp_path, log)
     names = {p.name for p in tmp_path.iterdir()}
     assert names == {"mission.plan", "flown.plan", "mission.waypoints", "flight.tlog", "track.geojson",
-                     "footprints.geojson"}
+                     "footprints.geojson", "run.kml"}
     flown = read_plan(tmp_path / "flown.plan").items
     assert [it.command for it in flown] == [22, 178, 16, 16, 16]  # reached 2, 3; flying to 4
     fc = json.loads((tmp_path / "footprints.geojson").read_text())
     ring = fc["features"][0]["geometry"]["coordinates"][0]
     assert ring[0] == ring[-1] and len(ring) == 5
+
+
+def _kml_result():
+    from datetime import datetime, timezone
+
+    from cosim.loop import Find
+
+    t = np.arange(0.0, 50.0, 10.0)
+    return SimpleNamespace(
+        scenario=SimpleNamespace(name="kml-test", start_time=datetime(2024, 6, 1, 12, tzinfo=timezone.utc)),
+        instance=SimpleNamespace(frame=FRAME, seed=3), planner="p", flight="jsbsim", end_reason="<done> & home",
+        track={"t_s": t, "east_m": t * 0.0, "north_m": t * 100.0, "alt_m": t * 0 + 100.0},  # flies north
+        footprints=[(10.0, np.array([[0, 0], [50, 0], [50, 40], [0, 40]], float)),
+                    (10.5, np.array([[0, 40], [50, 40], [50, 80], [25, 90], [0, 80]], float))],
+        finds=[Find(1, 1500.0, 200.0, -300.0)])
+
+
+def test_kml_round_trips_positions_longitude_first_with_closed_rings_and_times(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from cosim.export.kml import KML_NS, write_kml
+    from cosim.mavlink.layer import MissionLog
+
+    ns = {"k": KML_NS}
+    res = _kml_result()
+    log = MissionLog(FRAME, (0.0, 0.0), 5.0, 18.0)
+    from cosim.mavlink.layer import Activation
+
+    its = waypoints_to_items([Waypoint(0.0, 1000.0), Waypoint(500.0, 1000.0), Waypoint(900.0, 0.0)], FRAME, 100.0,
+                             18.0)
+    log.uploads.append((0.0, its))
+    log.activations.append(Activation(0.0, 0, 0))
+    log.reached.append((20.0, 0, its[1].seq))  # reached the first; flying to the second when the run ended
+    root = ET.parse(write_kml(res, tmp_path / "run.kml", log)).getroot()
+    assert root.tag == f"{{{KML_NS}}}kml"
+    doc = root.find("k:Document", ns)
+    assert doc.find("k:description", ns).text == "ended: <done> & home"  # escaped in the file, intact here
+
+    def folder(name):
+        return next(f for f in doc.findall("k:Folder", ns) if f.find("k:name", ns).text == name)
+
+    def points(text):
+        return np.array([[float(v) for v in p.split(",")] for p in text.split()])
+
+    track = points(folder("Flown track").find(".//k:LineString/k:coordinates", ns).text)
+    lat, lon = FRAME.to_latlon(res.track["east_m"], res.track["north_m"])
+    assert track.shape == (5, 3)
+    np.testing.assert_allclose(track[:, 0], lon, atol=1e-7)  # KML: longitude first
+    np.testing.assert_allclose(track[:, 1], lat, atol=1e-7)
+    assert np.all(np.diff(track[:, 1]) > 0) and np.ptp(track[:, 0]) < 1e-6  # north = latitude grows
+    np.testing.assert_allclose(track[:, 2], 100.0)
+    span = folder("Flown track").find(".//k:TimeSpan", ns)
+    assert span.find("k:begin", ns).text == "2024-06-01T12:00:00.000000Z"
+    assert span.find("k:end", ns).text == "2024-06-01T12:00:40.000000Z"
+
+    polys = folder("Camera footprints").findall("k:Placemark", ns)
+    assert len(polys) == 2
+    for pm, (t_s, corners) in zip(polys, res.footprints):
+        ring = points(pm.find(".//k:LinearRing/k:coordinates", ns).text)
+        assert len(ring) == len(corners) + 1 and np.array_equal(ring[0], ring[-1])
+        e, n = FRAME.to_local(ring[:-1, 1], ring[:-1, 0])
+        np.testing.assert_allclose(np.c_[e, n], corners, atol=0.02)  # back to the same metres
+    assert polys[1].find("k:TimeStamp/k:when", ns).text == "2024-06-01T12:00:10.500000Z"
+
+    mission = points(folder("Mission as flown").find(".//k:LineString/k:coordinates", ns).text)
+    e, n = FRAME.to_local(mission[:, 1], mission[:, 0])
+    np.testing.assert_allclose(np.c_[e, n], [[0.0, 1000.0], [500.0, 1000.0]], atol=0.05)
+    assert folder("Mission as flown").find(".//k:altitudeMode", ns).text == "relativeToGround"
+    np.testing.assert_allclose(mission[:, 2], 100.0)
+
+    find = folder("Finds").find("k:Placemark", ns)
+    assert find.find("k:name", ns).text == "target 1 found at 25.0 min"
+    assert find.find("k:TimeStamp/k:when", ns).text == "2024-06-01T12:25:00.000000Z"
+    fe, fn = FRAME.to_local(*points(find.find(".//k:coordinates", ns).text)[0, ::-1])
+    assert abs(fe - 200.0) < 0.02 and abs(fn + 300.0) < 0.02

@@ -1,5 +1,6 @@
 """Exports of a run into its folder: `mission.plan` (as first uploaded), `flown.plan` (as executed),
-`mission.waypoints` (QGC WPL 110), `flight.tlog`, `track.geojson` and `footprints.geojson`.
+`mission.waypoints` (QGC WPL 110), `flight.tlog`, `track.geojson`, `footprints.geojson` and `run.kml` (track,
+footprints, mission and finds for Google Earth).
 
 `write_exports(result, out_dir, mission_log)` is called by `cosim.report.write_run` on its temporary folder,
 so the exports land atomically with the rest of the run.
@@ -10,15 +11,18 @@ from __future__ import annotations
 from pathlib import Path
 
 from cosim.export.geojson import write_geojson
+from cosim.export.kml import write_kml
 from cosim.export.plan import write_plan
 from cosim.export.wpl import write_wpl
 
 
 def write_exports(result, out_dir: Path, mission_log=None) -> list[Path]:
-    """`mission_log` is the `MissionLog` of the run's `MavlinkMissionLayer` (None: GeoJSON only, e.g. grid)."""
+    """`mission_log` is the `MissionLog` of the run's `MavlinkMissionLayer` (None: GeoJSON and KML only,
+    e.g. grid)."""
     out_dir = Path(out_dir)
-    written = write_geojson(result, out_dir)
     log = mission_log
+    written = write_geojson(result, out_dir)
+    written.append(write_kml(result, out_dir / "run.kml", log))
     if log is None:
         return written
     lat, lon = log.frame.to_latlon(*log.home)

@@ -1,0 +1,154 @@
+"""KML of a run (`run.kml`) for Google Earth and the GIS tools SAR coordinators share pictures in.
+
+Folders: the flown track (a 3-D line, altitude above mean sea level, which at sea is the height flown), the
+camera footprints (one polygon per sensor frame on the sea surface), the mission as flown across every
+replan (its position items, as in `flown.plan`: line and points), the finds and home. When the run's start time is known, footprints and
+finds carry time stamps and the track its time span, so Google Earth's time slider replays the coverage.
+Coordinates are written longitude,latitude[,altitude] as KML 2.2 requires (`cosim.geo` hands out
+latitude first: the order is swapped here and nowhere else). Written with the standard library's
+ElementTree; the KML 2.2 schema is the reference (https://developers.google.com/kml/documentation).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from datetime import datetime, timedelta, timezone
+from pathlib import Path
+
+import numpy as np
+
+from cosim.mission import ABSOLUTE_FRAMES, POSITION_COMMANDS, RELATIVE_FRAMES
+
+KML_NS = "http://www.opengis.net/kml/2.2"
+ET.register_namespace("", KML_NS)
+
+# KML colours are aabbggrr
+_STYLES = {
+    "track": ("LineStyle", {"color": "ff00d7ff", "width": "3"}),  # gold
+    "mission": ("LineStyle", {"color": "ffff7f00", "width": "2"}),  # azure
+    "footprint": ("PolyStyle", {"color": "4000a5ff", "outline": "0"}),  # translucent orange
+    "find": ("IconStyle", {"color": "ff0000ff", "scale": "1.3"}),  # red
+    "home": ("IconStyle", {"color": "ffffffff", "scale": "1.1"}),
+}
+
+
+def _el(parent, tag: str, text: str | None = None, **attrs) -> ET.Element:
+    e = ET.SubElement(parent, f"{{{KML_NS}}}{tag}", attrs)
+    if text is not None:
+        e.text = text
+    return e
+
+
+def _coords(lat, lon, alt=None) -> str:
+    lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
+    if alt is None:
+        return " ".join(f"{o:.7f},{a:.7f}" for a, o in zip(lat, lon))
+    return " ".join(f"{o:.7f},{a:.7f},{h:.2f}" for a, o, h in zip(lat, lon, np.atleast_1d(alt)))
+
+
+def _iso(start: datetime | None, t_s: float) -> str | None:
+    if start is None:
+        return None
+    st = start if start.tzinfo else start.replace(tzinfo=timezone.utc)
+    return (st + timedelta(seconds=float(t_s))).astimezone(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def _placemark(folder, name: str, style: str, when: str | None = None, span=None) -> ET.Element:
+    pm = _el(folder, "Placemark")
+    _el(pm, "name", name)
+    _el(pm, "styleUrl", f"#{style}")
+    if when is not None:
+        _el(_el(pm, "TimeStamp"), "when", when)
+    elif span is not None and span[0] is not None:
+        ts = _el(pm, "TimeSpan")
+        _el(ts, "begin", span[0])
+        _el(ts, "end", span[1])
+    return pm
+
+
+def kml_document(result, mission_log=None) -> ET.ElementTree:
+    """The run as a KML tree. `result` needs `instance.frame`, `track` and `footprints`; `scenario`,
+    `finds`, `planner` and `flight` are used when present; `mission_log` adds the mission and home."""
+    frame = result.instance.frame
+    sc = getattr(result, "scenario", None)
+    start = getattr(sc, "start_time", None)
+    title = " ".join(str(x) for x in (getattr(sc, "name", "run"), f"seed {getattr(result.instance, 'seed', '?')}",
+                                         getattr(result, "planner", ""), f"({getattr(result, 'flight', '')})"))
+    root = ET.Element(f"{{{KML_NS}}}kml")
+    doc = _el(root, "Document")
+    _el(doc, "name", title)
+    _el(doc, "description", f"ended: {getattr(result, 'end_reason', '')}")
+    for sid, (kind, props) in _STYLES.items():
+        st = _el(_el(doc, "Style", id=sid), kind)
+        for k, v in props.items():
+            _el(st, k, v)
+
+    tr = result.track
+    t = np.asarray(tr["t_s"], dtype=float)
+    if len(t):
+        lat, lon = frame.to_latlon(np.asarray(tr["east_m"], float), np.asarray(tr["north_m"], float))
+        f = _el(doc, "Folder")
+        _el(f, "name", "Flown track")
+        pm = _placemark(f, "track", "track", span=(_iso(start, t[0]), _iso(start, t[-1])))
+        ls = _el(pm, "LineString")
+        _el(ls, "altitudeMode", "absolute")  # metres above mean sea level: the height over the sea
+        _el(ls, "coordinates", _coords(lat, lon, np.asarray(tr["alt_m"], float)))
+
+    fps = getattr(result, "footprints", None) or []
+    if fps:
+        f = _el(doc, "Folder")
+        _el(f, "name", "Camera footprints")
+        for t_s, corners in fps:
+            c = np.asarray(corners, dtype=float).reshape(-1, 2)
+            if len(c) < 3:
+                continue
+            lat, lon = frame.to_latlon(c[:, 0], c[:, 1])
+            lat, lon = np.append(lat, lat[0]), np.append(lon, lon[0])  # KML rings are closed
+            pm = _placemark(f, f"{t_s:.1f} s", "footprint", when=_iso(start, t_s))
+            ring = _el(_el(_el(pm, "Polygon"), "outerBoundaryIs"), "LinearRing")
+            _el(ring, "coordinates", _coords(lat, lon))
+
+    if mission_log is not None:
+        items = [it for it in mission_log.flown_items() if it.command in POSITION_COMMANDS and (it.x or it.y)]
+        if items:
+            f = _el(doc, "Folder")
+            _el(f, "name", "Mission as flown")
+            rel = all(it.frame in RELATIVE_FRAMES for it in items)
+            mode = "relativeToGround" if rel else "absolute"
+            home_alt = float(getattr(mission_log, "home_alt_amsl_m", 0.0))
+            alts = [it.z if (rel or it.frame in ABSOLUTE_FRAMES) else it.z + home_alt for it in items]
+            lat = np.array([it.x / 1e7 for it in items])
+            lon = np.array([it.y / 1e7 for it in items])
+            ls = _el(_placemark(f, "mission", "mission"), "LineString")
+            _el(ls, "altitudeMode", mode)
+            _el(ls, "coordinates", _coords(lat, lon, alts))
+            for it, a, o, h in zip(items, lat, lon, alts):
+                pt = _el(_placemark(f, f"item {it.seq} (command {it.command})", "mission"), "Point")
+                _el(pt, "altitudeMode", mode)
+                _el(pt, "coordinates", _coords(a, o, h))
+        hl, ho = frame.to_latlon(*mission_log.home)
+        _el(_placemark(doc, "home", "home"), "Point").append(_coord_el(hl, ho))
+
+    finds = getattr(result, "finds", None) or []
+    if finds:
+        f = _el(doc, "Folder")
+        _el(f, "name", "Finds")
+        for fd in finds:
+            a, o = frame.to_latlon(fd.east_m, fd.north_m)
+            pm = _placemark(f, f"target {fd.target} found at {fd.t_s / 60.0:.1f} min", "find",
+                            when=_iso(start, fd.t_s))
+            _el(pm, "Point").append(_coord_el(a, o))
+    ET.indent(root, space=" ")
+    return ET.ElementTree(root)
+
+
+def _coord_el(lat, lon) -> ET.Element:
+    e = ET.Element(f"{{{KML_NS}}}coordinates")
+    e.text = _coords(lat, lon)
+    return e
+
+
+def write_kml(result, path: Path, mission_log=None) -> Path:
+    path = Path(path)
+    kml_document(result, mission_log).write(path, encoding="UTF-8", xml_declaration=True)
+    return path
