@@ -56,7 +56,7 @@ def on_land(lat_deg, lon_deg) -> np.ndarray:
 # Scenario instances
 
 
-STREAMS = ("targets", "drift", "sensor", "turbulence", "estimator")
+STREAMS = ("targets", "drift", "sensor", "turbulence", "estimator", "truth-forcing", "truth-drift")  # append only
 
 
 def stream(seed: int, name: str) -> np.random.Generator:
@@ -249,9 +249,59 @@ def check_coverage(instance: Instance, source) -> None:
     _forcing.check_scenario_coverage(source, sc, min(lats), max(lats), min(lons), max(lons))
 
 
+def _leeway(sc, readers, seeds, od_seed: int, time_step_s: float, output_step_s: float, duration_s: float):
+    """One OpenDrift Leeway run: `seeds` are (lat, lon, radius_m, number) groups, released at the report
+    time (the scenario start minus its lead time). Returns (lat, lon) [element, output] forward-filled past
+    deactivation, and the output times in seconds from the scenario start. OpenDrift's global numpy RNG
+    is seeded from `od_seed` and restored afterwards."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from opendrift.models.leeway import Leeway
+    saved_state = np.random.get_state()
+    try:
+        model = Leeway(loglevel=logging.CRITICAL + 10, seed=od_seed)
+        for reader in readers:
+            model.add_reader(reader)
+        # OpenDrift works in naive UTC datetimes.
+        seed_time = sc.start_time.replace(tzinfo=None) - timedelta(seconds=sc.targets.lead_time_s)
+        for lat, lon, radius_m, number in seeds:
+            model.seed_elements(lon=lon, lat=lat, radius=radius_m, radius_type="gaussian", number=number,
+                                time=seed_time, object_type=sc.targets.object_type)
+        duration = timedelta(seconds=sc.targets.lead_time_s + duration_s)
+        steps_out = int(np.ceil(duration.total_seconds() / output_step_s))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model.run(duration=timedelta(seconds=steps_out * output_step_s),
+                      time_step=timedelta(seconds=time_step_s),
+                      time_step_output=timedelta(seconds=output_step_s))
+    finally:
+        np.random.set_state(saved_state)
+    res = model.result
+    lon = _forward_fill(np.asarray(res["lon"].values, dtype=float))
+    lat = _forward_fill(np.asarray(res["lat"].values, dtype=float))
+    times = np.asarray(res["time"].values)
+    t_s = (times - np.datetime64(sc.start_time.replace(tzinfo=None))).astype("timedelta64[ms]").astype(float) / 1e3
+    return lat, lon, t_s
+
+
+def truth_bias(instance: Instance) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The instance's forecast error for the truth: ((current east, north), (wind east, north)) in m/s,
+    drawn on the "truth-forcing" stream (zero when forcing.truth_error is off)."""
+    te = instance.scenario.forcing.truth_error
+    rng = stream(instance.seed, "truth-forcing")
+    current = rng.normal(0.0, 1.0, 2) * te.current_sigma_mps
+    wind = rng.normal(0.0, 1.0, 2) * te.wind_sigma_mps
+    return (float(current[0]), float(current[1])), (float(wind[0]), float(wind[1]))
+
+
 def run_leeway(instance: Instance, time_step_s: float | None = None, output_step_s: float | None = None,
                forcing=None) -> DriftResult:
-    """Run OpenDrift Leeway for the instance (no cache). Step settings default to the scenario's."""
+    """Run OpenDrift Leeway for the instance (no cache). Step settings default to the scenario's.
+
+    Each target is seeded as N belief elements plus one truth element in one run. With
+    forcing.truth_error on, the truth is drifted again in a second run from the same start, in the
+    forecast plus the instance's bias (`truth_bias`), with its own Leeway draws; the belief keeps the
+    forecast."""
     import time as _time
 
     from cosim import forcing as _forcing
@@ -262,40 +312,17 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
     output_step_s = d.output_step_s if output_step_s is None else output_step_s
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        from opendrift.models.leeway import Leeway
-    t0 = _time.perf_counter()  # after the one-off import: the figure is the drift itself
+        import opendrift.models.leeway  # noqa: F401 - the one-off import, kept out of the timing below
+    t0 = _time.perf_counter()
 
     source = forcing or _forcing.build(sc)
     if forcing is None:
         check_coverage(instance, source)
-    rng = stream(instance.seed, "drift")
-    od_seed = int(rng.integers(0, 2**31 - 1))
-    saved_state = np.random.get_state()
-    try:
-        model = Leeway(loglevel=logging.CRITICAL + 10, seed=od_seed)
-        for reader in source.opendrift_readers():
-            model.add_reader(reader)
-        # OpenDrift works in naive UTC datetimes.
-        seed_time = sc.start_time.replace(tzinfo=None) - timedelta(seconds=sc.targets.lead_time_s)
-        n = sc.targets.particles
-        for lat, lon in instance.targets_latlon:
-            model.seed_elements(lon=lon, lat=lat, radius=sc.targets.spread_m, radius_type="gaussian",
-                                number=n + 1, time=seed_time, object_type=sc.targets.object_type)
-        duration = timedelta(seconds=sc.targets.lead_time_s + instance.duration_s)
-        steps_out = int(np.ceil(duration.total_seconds() / output_step_s))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model.run(duration=timedelta(seconds=steps_out * output_step_s),
-                      time_step=timedelta(seconds=time_step_s),
-                      time_step_output=timedelta(seconds=output_step_s))
-    finally:
-        np.random.set_state(saved_state)
-
-    res = model.result
-    lon = _forward_fill(np.asarray(res["lon"].values, dtype=float))
-    lat = _forward_fill(np.asarray(res["lat"].values, dtype=float))
-    times = np.asarray(res["time"].values)
-    t_s = (times - np.datetime64(sc.start_time.replace(tzinfo=None))).astype("timedelta64[ms]").astype(float) / 1e3
+    od_seed = int(stream(instance.seed, "drift").integers(0, 2**31 - 1))
+    n = sc.targets.particles
+    seeds = [(lat, lon, sc.targets.spread_m, n + 1) for lat, lon in instance.targets_latlon]
+    lat, lon, t_s = _leeway(sc, source.opendrift_readers(), seeds, od_seed, time_step_s, output_step_s,
+                            instance.duration_s)
     east, north = instance.frame.to_local(lat, lon)
     east, north = np.asarray(east), np.asarray(north)
     out = DriftResult(times_s=t_s, east_m=[], north_m=[], truth_east_m=[], truth_north_m=[])
@@ -306,6 +333,18 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
         out.north_m.append(np.ascontiguousarray(nn[:, :n], dtype=np.float32))
         out.truth_east_m.append(e[:, n].astype(float))
         out.truth_north_m.append(nn[:, n].astype(float))
+    if sc.forcing.truth_error.active:
+        current_bias, wind_bias = truth_bias(instance)
+        truth_rows = [(k + 1) * (n + 1) - 1 for k in range(instance.n_targets)]
+        starts = [(lat[r, 0], lon[r, 0], 0.0, 1) for r in truth_rows]  # where the truth was released
+        t_seed = int(stream(instance.seed, "truth-drift").integers(0, 2**31 - 1))
+        tlat, tlon, tt_s = _leeway(sc, source.biased_readers(current_bias, wind_bias), starts, t_seed,
+                                   time_step_s, output_step_s, instance.duration_s)
+        if len(tt_s) != len(t_s) or not np.allclose(tt_s, t_s):
+            raise RuntimeError("the truth's drift run gave other output times than the belief's")
+        te, tn = instance.frame.to_local(tlat, tlon)
+        out.truth_east_m = [np.asarray(te)[k].astype(float) for k in range(instance.n_targets)]
+        out.truth_north_m = [np.asarray(tn)[k].astype(float) for k in range(instance.n_targets)]
     out.wall_time_s = _time.perf_counter() - t0
     return out
 

@@ -455,6 +455,21 @@ def _refresh_blocks(reader, lon_deg, lat_deg) -> None:
 # The source
 
 
+class BiasedField:
+    """A field plus a constant (east, north) offset in m/s: the forecast error the truth drifts in."""
+
+    kind: ClassVar[str] = "biased"
+
+    def __init__(self, base: VectorField, east_mps: float, north_mps: float):
+        self.base = base
+        self.east_mps = float(east_mps)
+        self.north_mps = float(north_mps)
+
+    def at(self, time, lat_deg, lon_deg):
+        east, north = self.base.at(time, lat_deg, lon_deg)
+        return east + self.east_mps, north + self.north_mps
+
+
 class ForcingSource:
     """Current and 10 m wind for one scenario, for OpenDrift and for the aircraft alike."""
 
@@ -483,6 +498,13 @@ class ForcingSource:
                 readers.append(cls(f"cosim_{field.kind}_{name}", {pair: field}))
         readers += [f.drift_reader for f in self.files]
         return readers
+
+    def biased_readers(self, current_bias_mps, wind_bias_mps) -> list:
+        """OpenDrift readers serving this forcing plus constant (east, north) biases, files included
+        (sampled point by point, which is fine for the few truth elements they serve)."""
+        cls = _field_reader_class()
+        return [cls("cosim_truth_current", {CURRENT_VARS: BiasedField(self.current, *current_bias_mps)}),
+                cls("cosim_truth_wind", {WIND_VARS: BiasedField(self.wind, *wind_bias_mps)})]
 
     # -- Aircraft ---------------------------------------------------------------------------------
 

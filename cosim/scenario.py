@@ -115,6 +115,21 @@ class SyntheticForcing(_Strict):
         return self
 
 
+class TruthError(_Strict):
+    """Forecast error for the hidden truth only: the truth drifts in the forecast plus a constant bias
+    vector per instance, each component drawn from N(0, sigma^2) on the instance's "truth-forcing" stream,
+    while the belief and the aircraft keep the forecast. 0 (the default) drifts the truth in the forecast.
+    (Wind forecasts at sea typically err by 1-2 m/s and surface-current models by 0.1-0.2 m/s: Breivik and
+    Allen 2008, "An operational search and rescue model for the Norwegian Sea and the North Sea".)"""
+
+    wind_sigma_mps: Annotated[float, Field(ge=0, le=20)] = 0.0
+    current_sigma_mps: Annotated[float, Field(ge=0, le=2)] = 0.0
+
+    @property
+    def active(self) -> bool:
+        return self.wind_sigma_mps > 0 or self.current_sigma_mps > 0
+
+
 class Forcing(_Strict):
     """Where currents and wind come from. `file` takes CF-netCDF `files` read by OpenDrift."""
 
@@ -125,6 +140,7 @@ class Forcing(_Strict):
     files: list[str] = []
     constant: ConstantForcing = ConstantForcing()
     synthetic: SyntheticForcing = SyntheticForcing()
+    truth_error: TruthError = TruthError()
 
     @model_validator(mode="after")
     def _files(self):

@@ -142,3 +142,64 @@ def test_bracket_and_rows_are_the_numpy_interpolation_bit_for_bit():
     # a new times array is picked up (the list kept for the bracket follows the array)
     res.times_s = times * 2.0
     assert res.bracket(1000.0) == _reference_bracket(times * 2.0, 1000.0)
+
+
+def _still_water(**truth_error):
+    # a constant current and no wind: Leeway adds no leeway, so every element moves with the current
+    # alone and the truth's forecast error shows as bias x time, exactly
+    forcing = {"current": "constant", "wind": "constant",
+               "constant": {"current_east_mps": 0.05, "current_north_mps": 0.2, "wind_speed_mps": 0.0}}
+    if truth_error:
+        forcing["truth_error"] = truth_error
+    return make_scenario(forcing=forcing, targets={"distance_m": None, "positions": OFFSHORE, "particles": 200},
+                         uav={"endurance_s": 3600.0})
+
+
+def test_truth_error_moves_only_the_truth_and_is_drawn_from_its_own_stream():
+    base_sc, err_sc = _still_water(), _still_water(current_sigma_mps=0.15, wind_sigma_mps=2.0)
+    base, err = drift.run_leeway(drift.make_instance(base_sc)), drift.run_leeway(drift.make_instance(err_sc))
+    inst = drift.make_instance(err_sc)
+    (ce, cn), (we, wn) = drift.truth_bias(inst)
+    rng = drift.stream(inst.seed, "truth-forcing")  # the documented draw: current first, then wind
+    assert np.allclose(rng.normal(0.0, 1.0, 2) * 0.15, [ce, cn]) and np.allclose(rng.normal(0.0, 1.0, 2) * 2.0,
+                                                                               [we, wn])
+    assert drift.truth_bias(drift.make_instance(base_sc)) == ((0.0, 0.0), (0.0, 0.0))
+    again = drift.run_leeway(drift.make_instance(err_sc))
+    for k in range(2):
+        # the belief keeps the forecast, bit for bit; the truth starts where it was released
+        assert np.array_equal(base.east_m[k], err.east_m[k]) and np.array_equal(base.north_m[k], err.north_m[k])
+        assert abs(err.truth_east_m[k][0] - base.truth_east_m[k][0]) < 0.01
+        assert abs(err.truth_north_m[k][0] - base.truth_north_m[k][0]) < 0.01
+        assert abs(err.truth_east_m[k][-1] - base.truth_east_m[k][-1]) > 50.0  # and ends elsewhere
+        assert np.array_equal(err.truth_east_m[k], again.truth_east_m[k])  # same seed, same truth
+    other = drift.make_instance(err_sc, seed=err_sc.seed + 1)
+    assert drift.truth_bias(other) != drift.truth_bias(inst)
+
+
+def test_truth_error_current_bias_adds_bias_times_time_to_the_truth():
+    # the same truth run (same start, same Leeway draws) with and without a current bias: the difference
+    # is the bias times the time, the closed form of a constant forecast error
+    from cosim import forcing
+
+    sc = _still_water()
+    inst = drift.make_instance(sc)
+    src = forcing.build(sc)
+    starts = [(lat, lon, 0.0, 1) for lat, lon in inst.targets_latlon]
+    bias = (0.12, 0.07)  # north-east, away from the coast: nothing strands
+    args = (starts, 12345, sc.drift.time_step_s, sc.drift.output_step_s, inst.duration_s)
+    lat0, lon0, t_s = drift._leeway(sc, src.biased_readers((0.0, 0.0), (0.0, 0.0)), *args)
+    lat1, lon1, _ = drift._leeway(sc, src.biased_readers(bias, (0.0, 0.0)), *args)
+    e0, n0 = inst.frame.to_local(lat0, lon0)
+    e1, n1 = inst.frame.to_local(lat1, lon1)
+    t = t_s - t_s[0]
+    for k in range(len(starts)):
+        # within the local projection's scale error away from its centre (< 0.5 %) and a metre
+        np.testing.assert_allclose(e1[k] - e0[k], bias[0] * t, rtol=0.005, atol=1.0)
+        np.testing.assert_allclose(n1[k] - n0[k], bias[1] * t, rtol=0.005, atol=1.0)
+
+
+def test_truth_error_rejects_a_negative_sigma_naming_the_key():
+    from cosim.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match="truth_error.current_sigma_mps"):
+        _still_water(current_sigma_mps=-0.1)
