@@ -1,4 +1,5 @@
-"""Run outputs: the run folder (summary.json, track.csv, map.png), written all at once or not at all."""
+"""Run outputs: the run folder (summary.json, track.csv, map.png, report.html, ...), written all at once or
+not at all."""
 
 from __future__ import annotations
 
@@ -69,6 +70,10 @@ def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
             from cosim.report.maps import plot_run
 
             plot_run(result, tmp / "map.png")
+        from cosim.report.html import write_report_html
+
+        # Last, so its list of files is the folder's; it embeds map.png, hence after it.
+        write_report_html(result, tmp / "report.html", tmp / "map.png" if with_map else None)
         old = None
         if out_dir.exists():
             old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")

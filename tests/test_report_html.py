@@ -1,0 +1,165 @@
+"""report.html: written with the run folder, self-contained, numbers as in summary.json, text escaped."""
+
+import base64
+import dataclasses
+import json
+from html.parser import HTMLParser
+
+import pytest
+
+from cosim import loop
+from cosim.report import write_run
+from cosim.report.html import write_report_html
+from conftest import make_scenario
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+SMALL = {"targets": {"count": 2, "distance_m": 2000, "spread_m": 300, "particles": 300},
+         "uav": {"endurance_s": 900.0}}
+
+
+class Page(HTMLParser):
+    """What the tests look at: the text of elements with an id, every src/href, the img sources."""
+
+    def __init__(self, text: str):
+        super().__init__(convert_charrefs=True)
+        self.by_id: dict[str, str] = {}
+        self.links: list[str] = []
+        self.imgs: list[str] = []
+        self.tags: set[str] = set()
+        self._open: list[tuple[str, str]] = []  # (tag, id) of the id'd elements we are inside
+        self.feed(text)
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.add(tag)
+        self.links += [a[k] for k in ("src", "href") if k in a]
+        if tag == "img":
+            self.imgs.append(a.get("src", ""))
+        if "id" in a:
+            self._open.append((tag, a["id"]))
+            self.by_id[a["id"]] = ""
+
+    def handle_endtag(self, tag):
+        if self._open and self._open[-1][0] == tag:
+            self._open.pop()
+
+    def handle_data(self, data):
+        for _, i in self._open:
+            self.by_id[i] += data
+
+
+@pytest.fixture(scope="module")
+def grid_result():
+    sc = make_scenario(**SMALL, search={"planner": "bnb15"})
+    res = loop.run(sc, seed=1)
+    assert res.metrics.n_found == 2 and res.energy_left_wh is None  # the case these tests are about
+    return res
+
+
+@pytest.fixture(scope="module")
+def flying_result():
+    sc = make_scenario(**SMALL, search={"planner": "bnb15", "flight": "pointmass"})
+    res = loop.run(sc, seed=1)
+    assert res.finds and res.energy_used_wh > 0
+    return res
+
+
+@pytest.fixture(scope="module")
+def flying_folder(flying_result, tmp_path_factory):
+    return write_run(flying_result, tmp_path_factory.mktemp("flying") / "run", with_map=True)
+
+
+def _page(folder) -> Page:
+    return Page((folder / "report.html").read_text(encoding="utf-8"))
+
+
+def test_write_run_writes_the_report_with_the_numbers_of_summary_json(grid_result, tmp_path):
+    out = write_run(grid_result, tmp_path / "run", with_map=True)
+    s = json.loads((out / "summary.json").read_text())
+    page = _page(out)
+    m = page.by_id
+    assert m["m-targets"] == str(s["targets"]) and m["m-found"] == str(s["found"]) == "2"
+    assert m["m-belief_pos"] == f"{s['belief_pos']:.3f}"
+    assert m["m-search_bound"] == f"{s['search_bound']:.3f}"
+    assert m["m-time_to_first_find_s"] == f"{s['time_to_first_find_s'] / 60:.1f}"
+    assert m["m-sim_time_s"] == f"{s['sim_time_s'] / 60:.1f}" and m["m-plans"] == str(s["plans"])
+    for k, b in enumerate(s["search_bound_per_target"]):
+        assert m[f"t{k}-bound"] == f"{b:.3f}"
+    # the finds in time order, positions as lat/lon (not lon/lat) as summary.json has them
+    finds = sorted(s["finds"], key=lambda f: f["t_s"])
+    for i, f in enumerate(finds):
+        assert m[f"find{i}-t"] == f"{f['t_s'] / 60:.1f}"
+        assert m[f"find{i}-lat"] == f"{f['lat_deg']:.6f}" and m[f"find{i}-lon"] == f"{f['lon_deg']:.6f}"
+    assert "Found 2 of 2 targets" in m["outcome"]
+    # links to every other file of the folder, relative; no energy for the grid model
+    others = {p.name for p in out.iterdir()} - {"report.html"}
+    assert "map.png" in others and set(page.links) - {i for i in page.links if i.startswith("data:")} == others
+    assert "m-energy_used_wh" not in m
+
+
+def test_images_are_embedded_pngs_and_nothing_links_out(flying_folder):
+    text = (flying_folder / "report.html").read_text(encoding="utf-8")
+    page = Page(text)
+    assert len(page.imgs) == 3  # map, probability of success, flight
+    for src in page.imgs:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1], validate=True)[:8] == PNG_SIGNATURE
+    assert base64.b64decode(page.imgs[0].split(",", 1)[1]) == (flying_folder / "map.png").read_bytes()
+    assert not [u for u in page.links if u.lower().startswith(("http://", "https://", "//"))]
+    assert "script" not in page.tags and "link" not in page.tags and "url(" not in text
+
+
+def test_flying_report_shows_energy_and_modes(flying_folder):
+    s = json.loads((flying_folder / "summary.json").read_text())
+    page = _page(flying_folder)
+    assert page.by_id["m-energy_used_wh"] == f"{s['energy_used_wh']:.1f}"
+    assert page.by_id["m-energy_left_wh"] == f"{s['energy_left_wh']:.1f}"
+    modes_min = {k[len("mode-"):]: float(v) for k, v in page.by_id.items() if k.startswith("mode-")}
+    assert "AUTO" in modes_min
+    assert sum(modes_min.values()) == pytest.approx(s["sim_time_s"] / 60, abs=0.1 * len(modes_min))
+
+
+def test_grid_run_without_map_has_no_map_and_no_energy_plot(grid_result, tmp_path):
+    out = write_run(grid_result, tmp_path / "run", with_map=False)
+    page = _page(out)
+    assert not (out / "map.png").exists() and "map.png" not in page.links
+    assert len(page.imgs) == 1  # the probability of success; no map, no flight plot without energy
+    assert base64.b64decode(page.imgs[0].split(",", 1)[1])[:8] == PNG_SIGNATURE
+    assert not any(k.startswith("mode-") for k in page.by_id)
+
+
+def test_failed_run_says_failed_with_the_reason(grid_result, tmp_path):
+    failed = dataclasses.replace(grid_result, status="failed", failure="sea impact",
+                                 end_reason="failure: sea impact")
+    page = Page(write_report_html(failed, tmp_path / "report.html").read_text(encoding="utf-8"))
+    assert page.by_id["outcome"].startswith("FAILED: sea impact")
+    assert page.by_id["m-failure"] == "sea impact"
+    ok = Page(write_report_html(grid_result, tmp_path / "ok.html").read_text(encoding="utf-8"))
+    assert "FAILED" not in ok.by_id["outcome"]
+
+
+def test_text_from_the_run_and_the_scenario_is_escaped(grid_result, tmp_path):
+    evil = "<script>alert(1)</script>"
+    sc = grid_result.scenario.model_copy(update={"name": f"{evil} & co"})
+    res = dataclasses.replace(grid_result, scenario=sc, status="failed", failure=evil, end_reason=f"ended {evil}",
+                              labels=[(0.0, evil)])
+    text = write_report_html(res, tmp_path / "report.html").read_text(encoding="utf-8")
+    assert "<script" not in text
+    assert "&lt;script&gt;alert(1)&lt;/script&gt; &amp; co" in text  # the title
+    page = Page(text)
+    assert page.by_id["outcome"].startswith(f"FAILED: {evil}") and evil in page.by_id["m-end_reason"]
+
+
+def test_a_failing_report_leaves_the_earlier_folder(grid_result, tmp_path, monkeypatch):
+    # report.html is written inside write_run's temporary folder: a failure there must not replace the run
+    out = write_run(grid_result, tmp_path / "run", with_map=False)
+    before = sorted(p.name for p in out.iterdir())
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr("cosim.report.html.write_report_html", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_run(grid_result, out, with_map=False)
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no temporary folder left behind
