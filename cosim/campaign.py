@@ -237,7 +237,9 @@ class Variant:
 
     @property
     def content_hash(self) -> str:
-        dump = self.scenario.model_dump(mode="json")
+        from cosim.drift import forcing_dump
+
+        dump = {**self.scenario.model_dump(mode="json"), "forcing": forcing_dump(self.scenario)}
         return hashlib.sha256(json.dumps(dump, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

@@ -334,19 +334,35 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
         out.truth_east_m.append(e[:, n].astype(float))
         out.truth_north_m.append(nn[:, n].astype(float))
     if sc.forcing.truth_error.active:
-        current_bias, wind_bias = truth_bias(instance)
         truth_rows = [(k + 1) * (n + 1) - 1 for k in range(instance.n_targets)]
-        starts = [(lat[r, 0], lon[r, 0], 0.0, 1) for r in truth_rows]  # where the truth was released
-        t_seed = int(stream(instance.seed, "truth-drift").integers(0, 2**31 - 1))
-        tlat, tlon, tt_s = _leeway(sc, source.biased_readers(current_bias, wind_bias), starts, t_seed,
-                                   time_step_s, output_step_s, instance.duration_s)
-        if len(tt_s) != len(t_s) or not np.allclose(tt_s, t_s):
-            raise RuntimeError("the truth's drift run gave other output times than the belief's")
-        te, tn = instance.frame.to_local(tlat, tlon)
-        out.truth_east_m = [np.asarray(te)[k].astype(float) for k in range(instance.n_targets)]
-        out.truth_north_m = [np.asarray(tn)[k].astype(float) for k in range(instance.n_targets)]
+        starts = [(lat[r, 0], lon[r, 0]) for r in truth_rows]  # where the truth was released
+        out.truth_east_m, out.truth_north_m = drift_truth(instance, source, starts, truth_bias(instance), t_s,
+                                                          time_step_s, output_step_s)
     out.wall_time_s = _time.perf_counter() - t0
     return out
+
+
+def drift_truth(instance: Instance, source, starts, bias, times_s, time_step_s: float, output_step_s: float):
+    """The truth of each target drifted from its release point `starts[k]` (lat, lon) in the forecast
+    plus `bias` ((current east, north), (wind east, north)) m/s, on the "truth-drift" stream, at the
+    belief's output times `times_s`: (east_m, north_m) lists of arrays.
+
+    OpenDrift ends a run when no element is left active, so a truth that strands (or leaves a file's
+    coverage) ends this run early: its last position then holds to the end, as a stranded belief
+    particle's does."""
+    sc = instance.scenario
+    seed = int(stream(instance.seed, "truth-drift").integers(0, 2**31 - 1))
+    lat, lon, t_s = _leeway(sc, source.biased_readers(*bias), [(a, o, 0.0, 1) for a, o in starts], seed,
+                            time_step_s, output_step_s, instance.duration_s)
+    m = len(t_s)
+    if m > len(times_s) or not np.allclose(t_s, times_s[:m]):
+        raise RuntimeError("the truth's drift run gave other output times than the belief's")
+    pad = len(times_s) - m
+    lat = np.pad(lat, ((0, 0), (0, pad)), mode="edge")
+    lon = np.pad(lon, ((0, 0), (0, pad)), mode="edge")
+    east, north = instance.frame.to_local(lat, lon)
+    return ([np.asarray(east)[k].astype(float) for k in range(len(starts))],
+            [np.asarray(north)[k].astype(float) for k in range(len(starts))])
 
 
 # --------------------------------------------------------------------------------------------------
@@ -355,6 +371,12 @@ def run_leeway(instance: Instance, time_step_s: float | None = None, output_step
 
 def cache_dir() -> Path:
     return Path(os.environ.get("COSIM_CACHE_DIR", Path.home() / ".cache" / "cosim")) / "drift"
+
+
+def forcing_dump(sc: Scenario) -> dict:
+    """The forcing settings for hashing; `truth_error` only when it is on, so that hashes (the drift
+    cache, a campaign store's variants) made before the option existed still match when it is off."""
+    return sc.forcing.model_dump(mode="json", exclude=None if sc.forcing.truth_error.active else {"truth_error"})
 
 
 def cache_key(instance: Instance) -> str:
@@ -374,7 +396,7 @@ def cache_key(instance: Instance) -> str:
         "start_time": sc.start_time.isoformat(),
         "takeoff": sc.takeoff.model_dump(),
         "targets": sc.targets.model_dump(mode="json"),
-        "forcing": sc.forcing.model_dump(mode="json"),
+        "forcing": forcing_dump(sc),
         "files": files,
         "drift": sc.drift.model_dump(mode="json"),
         "duration_s": instance.duration_s,

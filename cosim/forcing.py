@@ -501,10 +501,13 @@ class ForcingSource:
 
     def biased_readers(self, current_bias_mps, wind_bias_mps) -> list:
         """OpenDrift readers serving this forcing plus constant (east, north) biases, files included
-        (sampled point by point, which is fine for the few truth elements they serve)."""
+        (sampled point by point, which is fine for the few truth elements they serve). The file readers
+        follow, as in `opendrift_readers`: the biased readers answer every current and wind request, so
+        the files give only what else they hold (a land mask), the same as the belief's run gets."""
         cls = _field_reader_class()
         return [cls("cosim_truth_current", {CURRENT_VARS: BiasedField(self.current, *current_bias_mps)}),
-                cls("cosim_truth_wind", {WIND_VARS: BiasedField(self.wind, *wind_bias_mps)})]
+                cls("cosim_truth_wind", {WIND_VARS: BiasedField(self.wind, *wind_bias_mps)}),
+                *(f.drift_reader for f in self.files)]
 
     # -- Aircraft ---------------------------------------------------------------------------------
 

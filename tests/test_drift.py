@@ -203,3 +203,35 @@ def test_truth_error_rejects_a_negative_sigma_naming_the_key():
 
     with pytest.raises(ScenarioError, match="truth_error.current_sigma_mps"):
         _still_water(current_sigma_mps=-0.1)
+
+
+def test_a_truth_that_strands_holds_its_last_position_to_the_end():
+    # OpenDrift ends a run with no active element left; the truth's own run (one element) then stops
+    # early, and the truth must still cover the belief's output times, standing where it stranded
+    from cosim import forcing
+
+    sc = _still_water()
+    inst = drift.make_instance(sc)
+    src = forcing.build(sc)
+    times_s = drift.run_leeway(inst).times_s
+    near_coast = [(53.735, 7.15)]  # just north of Norderney: a 1 m/s southward error beaches it in 1.5 h
+    lat, _, t_own = drift._leeway(sc, src.biased_readers((0.0, -1.0), (0.0, 0.0)), [(*near_coast[0], 0.0, 1)], 1,
+                                  sc.drift.time_step_s, sc.drift.output_step_s, inst.duration_s)
+    assert len(t_own) < len(times_s)  # the case at hand: OpenDrift stopped at the stranding
+    east, north = drift.drift_truth(inst, src, near_coast, ((0.0, -1.0), (0.0, 0.0)), times_s,
+                                    sc.drift.time_step_s, sc.drift.output_step_s)
+    e, n = east[0], north[0]
+    assert len(e) == len(times_s) and np.all(np.isfinite(e)) and np.all(np.isfinite(n))
+    assert e[-1] == e[-2] and n[-1] == n[-2]  # stood still at the end: stranded
+    assert n[-1] < n[0] - 500.0  # it went south, onto the island's beach
+
+
+def test_truth_error_enters_the_hashes_only_when_on():
+    # drift caches and campaign stores made before the option existed must still match with it off
+    from cosim.campaign import Variant
+
+    off, on = _still_water(), _still_water(wind_sigma_mps=1.0)
+    assert "truth_error" not in drift.forcing_dump(off) and "truth_error" in drift.forcing_dump(on)
+    assert drift.cache_key(drift.make_instance(off)) != drift.cache_key(drift.make_instance(on))
+    assert Variant(off, "").content_hash != Variant(on, "").content_hash
+    assert Variant(off, "").content_hash == Variant(_still_water(wind_sigma_mps=0.0), "").content_hash

@@ -242,7 +242,8 @@ def test_kml_round_trips_positions_longitude_first_with_closed_rings_and_times(t
     mission = points(folder("Mission as flown").find(".//k:LineString/k:coordinates", ns).text)
     e, n = FRAME.to_local(mission[:, 1], mission[:, 0])
     np.testing.assert_allclose(np.c_[e, n], [[0.0, 1000.0], [500.0, 1000.0]], atol=0.05)
-    assert folder("Mission as flown").find(".//k:altitudeMode", ns).text == "relativeToGround"
+    # the height flown, in the track's frame: 100 m above home whatever home's altitude (5 m here)
+    assert folder("Mission as flown").find(".//k:altitudeMode", ns).text == "absolute"
     np.testing.assert_allclose(mission[:, 2], 100.0)
 
     find = folder("Finds").find("k:Placemark", ns)

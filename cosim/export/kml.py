@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.mission import ABSOLUTE_FRAMES, POSITION_COMMANDS, RELATIVE_FRAMES
+from cosim.mission import POSITION_COMMANDS, item_alt_rel_m
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 ET.register_namespace("", KML_NS)
@@ -56,13 +56,13 @@ def _iso(start: datetime | None, t_s: float) -> str | None:
 def _placemark(folder, name: str, style: str, when: str | None = None, span=None) -> ET.Element:
     pm = _el(folder, "Placemark")
     _el(pm, "name", name)
-    _el(pm, "styleUrl", f"#{style}")
-    if when is not None:
+    if when is not None:  # KML 2.2 orders a Feature's time primitive before its styleUrl
         _el(_el(pm, "TimeStamp"), "when", when)
     elif span is not None and span[0] is not None:
         ts = _el(pm, "TimeSpan")
         _el(ts, "begin", span[0])
         _el(ts, "end", span[1])
+    _el(pm, "styleUrl", f"#{style}")
     return pm
 
 
@@ -113,10 +113,10 @@ def kml_document(result, mission_log=None) -> ET.ElementTree:
         if items:
             f = _el(doc, "Folder")
             _el(f, "name", "Mission as flown")
-            rel = all(it.frame in RELATIVE_FRAMES for it in items)
-            mode = "relativeToGround" if rel else "absolute"
-            home_alt = float(getattr(mission_log, "home_alt_amsl_m", 0.0))
-            alts = [it.z if (rel or it.frame in ABSOLUTE_FRAMES) else it.z + home_alt for it in items]
+            # in the track's frame (absolute: above mean sea level, the sea at home): the height the
+            # navigator flies each item at (item_alt_rel_m, above home), whatever frame the item came in
+            mode = "absolute"
+            alts = [item_alt_rel_m(it, float(getattr(mission_log, "home_alt_amsl_m", 0.0))) for it in items]
             lat = np.array([it.x / 1e7 for it in items])
             lon = np.array([it.y / 1e7 for it in items])
             ls = _el(_placemark(f, "mission", "mission"), "LineString")

@@ -84,7 +84,6 @@ class PointMassFlight(AutopilotFlight):
         rng = rng if rng is not None else np.random.default_rng(0)
         est_rng = np.random.default_rng(rng.integers(0, 2 ** 63 - 1))
         self.limits = _ctl.AttitudeLimits(bank_max_rad=math.radians(bank_max_deg))
-        self.tecs_params = TecsParams()
         self.autopilot = Autopilot(self.airspeed_mps, self.altitude_m, self.battery, self.home, area_half_size_m,
                                    loiter_radius_m, limits=self.limits)
         self.estimator = _est.make(estimator, est_rng, self.dt_tick_s)
@@ -111,6 +110,15 @@ class PointMassFlight(AutopilotFlight):
         self.roll_override_rad: float | None = None
         self._pose = self._pose_now()
         self.estimate = self._truth()  # what the autopilot flew on in the last tick
+
+    @property
+    def tecs_params(self) -> TecsParams:
+        """The autopilot's TECS parameters: the model's climb and speed response follow the same set."""
+        return self.autopilot.tecs_params
+
+    @tecs_params.setter
+    def tecs_params(self, params: TecsParams) -> None:
+        self.autopilot.tecs_params = params
 
     @property
     def t_s(self) -> float:
