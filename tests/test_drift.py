@@ -235,3 +235,25 @@ def test_truth_error_enters_the_hashes_only_when_on():
     assert drift.cache_key(drift.make_instance(off)) != drift.cache_key(drift.make_instance(on))
     assert Variant(off, "").content_hash != Variant(on, "").content_hash
     assert Variant(off, "").content_hash == Variant(_still_water(wind_sigma_mps=0.0), "").content_hash
+
+
+def test_truth_error_wind_bias_acts_through_the_leeway_downwind():
+    # a wind error the forecast does not know pushes the truth downwind at the object's leeway: a few
+    # per cent of the wind speed for a life raft (Allen and Plourde 1999: 2-5 %), jibing aside
+    from cosim import forcing
+
+    sc = _still_water()
+    inst = drift.make_instance(sc)
+    src = forcing.build(sc)
+    starts = [(lat, lon, 0.0, 1) for lat, lon in inst.targets_latlon]
+    wind = (8.0, 0.0)  # blowing towards the east (the vector, not the meteorological "from")
+    args = (starts, 777, sc.drift.time_step_s, sc.drift.output_step_s, inst.duration_s)
+    lat0, lon0, t_s = drift._leeway(sc, src.biased_readers((0.0, 0.0), (0.0, 0.0)), *args)
+    lat1, lon1, _ = drift._leeway(sc, src.biased_readers((0.0, 0.0), wind), *args)
+    e0, n0 = inst.frame.to_local(lat0, lon0)
+    e1, n1 = inst.frame.to_local(lat1, lon1)
+    t = t_s[-1] - t_s[0]
+    for k in range(len(starts)):
+        de, dn = e1[k][-1] - e0[k][-1], n1[k][-1] - n0[k][-1]
+        assert 0.01 * 8.0 * t < de < 0.08 * 8.0 * t  # downwind, at a leeway of 1-8 % of the wind
+        assert abs(dn) < de  # within 45 degrees of downwind: leeway's crosswind part is smaller
