@@ -2,8 +2,9 @@
 
 Folders: the flown track (a 3-D line, altitude above mean sea level, which at sea is the height flown), the
 camera footprints (one polygon per sensor frame on the sea surface), the mission as flown across every
-replan (its position items, as in `flown.plan`: line and points), the finds and home. When the run's start time is known, footprints and
-finds carry time stamps and the track its time span, so Google Earth's time slider replays the coverage.
+replan (its position items, as in `flown.plan`: line and points), the finds and home. When the run's start
+time is known, footprints and finds carry time stamps and the track its time span, so Google Earth's time
+slider replays the coverage.
 Coordinates are written longitude,latitude[,altitude] as KML 2.2 requires (`cosim.geo` hands out
 latitude first: the order is swapped here and nowhere else). Written with the standard library's
 ElementTree; the KML 2.2 schema is the reference (https://developers.google.com/kml/documentation).
@@ -115,16 +116,15 @@ def kml_document(result, mission_log=None) -> ET.ElementTree:
             _el(f, "name", "Mission as flown")
             # in the track's frame (absolute: above mean sea level, the sea at home): the height the
             # navigator flies each item at (item_alt_rel_m, above home), whatever frame the item came in
-            mode = "absolute"
             alts = [item_alt_rel_m(it, float(getattr(mission_log, "home_alt_amsl_m", 0.0))) for it in items]
             lat = np.array([it.x / 1e7 for it in items])
             lon = np.array([it.y / 1e7 for it in items])
             ls = _el(_placemark(f, "mission", "mission"), "LineString")
-            _el(ls, "altitudeMode", mode)
+            _el(ls, "altitudeMode", "absolute")
             _el(ls, "coordinates", _coords(lat, lon, alts))
             for it, a, o, h in zip(items, lat, lon, alts):
                 pt = _el(_placemark(f, f"item {it.seq} (command {it.command})", "mission"), "Point")
-                _el(pt, "altitudeMode", mode)
+                _el(pt, "altitudeMode", "absolute")
                 _el(pt, "coordinates", _coords(a, o, h))
         hl, ho = frame.to_latlon(*mission_log.home)
         _el(_placemark(doc, "home", "home"), "Point").append(_coord_el(hl, ho))
