@@ -37,6 +37,11 @@ def eta_square(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarray, eta
     return ce, cn, float(d[order[min(k, len(d) - 1)]])
 
 
+def probability_found(weights) -> float:
+    """1 - the weight left, at least 0: a weight sum of 10,000 particles can round a hair above 1."""
+    return max(0.0, 1.0 - float(np.sum(weights)))
+
+
 def mass_in_square(east_m, north_m, weights, centre_e, centre_n, half_side_m) -> float:
     inside = (np.abs(east_m - centre_e) <= half_side_m) & (np.abs(north_m - centre_n) <= half_side_m)
     return float(weights[inside].sum())
@@ -70,6 +75,10 @@ class Belief:
     def mass(self, k: int) -> float:
         """Probability that target k is still undetected (by this belief)."""
         return float(self.weights[k].sum())
+
+    def pos(self, k: int) -> float:
+        """Probability that the search so far found target k, by this belief (`probability_found`)."""
+        return probability_found(self.weights[k])
 
     def observe(self, k: int, inside: np.ndarray, pod: float) -> float:
         """Multiply the weights of target k's particles inside the footprint by (1 - pod).

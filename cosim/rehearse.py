@@ -144,8 +144,7 @@ def rehearse(plan_path, scenario: Scenario, out_dir=None, *, map_png: bool = Tru
         layer.close()
     e_left = model.energy_left_wh
     cap = model.battery.energy_wh
-    # (at least 0: a weight sum of 10,000 particles can round a hair above 1 and print as -0.0)
-    pof = [max(0.0, round(1.0 - belief.mass(k), 6)) for k in range(n_targets)]
+    pof = [round(belief.pos(k), 6) for k in range(n_targets)]
     end_reason = model.end_reason if model.exhausted else "completed"
     report = {
         "plan": str(plan_path), "scenario": sc.name, "duration_s": round(f.t_s, 2),

@@ -21,6 +21,8 @@ from urllib.parse import quote
 
 import numpy as np
 
+from cosim.belief import probability_found
+
 MAX_LABEL_ROWS = 200  # planner decisions listed; a long replanning run has thousands and they add little
 MODE_COLOURS = {"AUTO": "#dbe9f6", "LOITER": "#fde7c4", "RTL": "#f6d5d5", "TAKEOFF": "#e0f0d8", "LAND": "#e6dcf0"}
 PLOT_DPI = 90  # small PNGs: the page stays a few hundred kB and the plots cost little per run
@@ -157,7 +159,7 @@ def _targets_table(result, s: dict) -> str:
             "<th>time to find [min]</th><th>time on scene [min]</th><th>belief POS</th><th>bound</th></tr>"]
     for k in range(s["targets"]):
         lat, lon = s["targets_reported_latlon"][k]
-        pos = "&ndash;" if weights is None else f"{max(0.0, 1.0 - float(np.sum(weights[k]))):.3f}"
+        pos = "&ndash;" if weights is None else f"{probability_found(weights[k]):.3f}"
         rows.append(f'<tr><td class="num">{k}</td><td class="num">{lat:.6f}</td><td class="num">{lon:.6f}</td>'
                     f"<td>{'yes' if s['found_per_target'][k] else 'no'}</td>"
                     f'<td class="num">{_min(s["time_to_find_s"][k])}</td>'
