@@ -377,10 +377,13 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
     kinds = {}
     last_t = 0.0
     pos = []
+    vehicle_seqs = []
     while True:
         m = mlog.recv_match()
         if m is None:
             break
+        if m.get_srcSystem() == 1:
+            vehicle_seqs.append(m.get_seq())
         kinds[m.get_type()] = kinds.get(m.get_type(), 0) + 1
         assert m._timestamp >= last_t
         last_t = m._timestamp
@@ -402,6 +405,37 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
     assert len(crab) > 20 and np.median(crab) > math.radians(15.0)  # asin(6 / 18) = 19.5 deg of crab
     assert kinds["MISSION_ITEM_REACHED"] == 3 and kinds["HEARTBEAT"] >= 1
     assert last_t < time.time() - 86400  # stamps on a past date
+    # every frame the vehicle sent counts in one sequence, as a ground station's link-loss figure expects
+    assert len(vehicle_seqs) > 300
+    assert all((b - a) % 256 == 1 for a, b in zip(vehicle_seqs, vehicle_seqs[1:]))
+
+
+def test_stream_packer_writes_pymavlink_bytes_for_every_stream():
+    """The telemetry fast path packs exactly what pymavlink packs, extension fields left out included."""
+    from cosim.mavlink.wire import StreamPacker
+
+    ref, ours = M.MAVLink(None, srcSystem=1, srcComponent=1), M.MAVLink(None, srcSystem=1, srcComponent=1)
+    packer = StreamPacker(ours)
+    cases = [
+        (M.MAVLink_global_position_int_message, (123456, 537228270, 71929650, 120500, 100250, -150, 1700, 3, 9012)),
+        (M.MAVLink_attitude_message, (123456, 0.31, -0.05, -2.9, 0.0, 0.0, 0.0)),
+        (M.MAVLink_vfr_hud_message, (18.2, 24.9, 271, 43, 120.5, -0.4)),
+        (M.MAVLink_sys_status_message, (0x2F, 0x2F, 0x2F, 0, 16100, -1, 77, 0, 0, 0, 0, 0, 0)),
+        (M.MAVLink_battery_status_message, (0, 0, 1, 32767, [16100] + [65535] * 9, -1, -1, 4321, 77)),
+        (M.MAVLink_heartbeat_message, (1, 8, 209, 10, 4, 3)),
+        (M.MAVLink_attitude_message, (0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),  # an all-zero payload keeps one byte
+    ]
+    for _ in range(2):  # the second round crosses no boundary but checks the sequence goes on
+        for cls, args in cases:
+            expected = bytes(cls(*args).pack(ref))
+            ref.seq = (ref.seq + 1) % 256
+            assert packer.pack(cls, *args) == expected, cls.__name__
+    assert ours.seq == ref.seq == 2 * len(cases)
+    ours.seq = 255
+    packer.pack(*cases[0][:1], *cases[0][1])
+    assert ours.seq == 0
+    with pytest.raises(TypeError):
+        packer.pack(M.MAVLink_attitude_message, *range(8))
 
 
 # -- MAVProxy (installed separately with --no-deps; skipped when absent) ------------------------------------------

@@ -35,6 +35,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 from cosim.autopilot.params import ParamTable, static_table
+from cosim.mavlink.wire import StreamPacker
 from cosim.mission import (COMMANDS_BY_TYPE, FENCE, GLOBAL_FRAMES, MISSION, POSITION_COMMANDS, RALLY, Item,
                            FRAME_MISSION)
 
@@ -192,6 +193,7 @@ class Vehicle:
         self.item_timeout_s, self.retries = item_timeout_s, retries
         self.lock = threading.RLock()
         self.mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._packer = StreamPacker(self.mav)
         self._parsers: dict = {}
         self.lists: dict[int, list[Item]] = {t: [] for t in MISSION_TYPES}
         self.current = 0
@@ -220,14 +222,28 @@ class Vehicle:
     def _send(self, msg, addr=None) -> None:
         if self.drop is not None and self.drop("out", msg):
             return
-        buf = msg.pack(self.mav)
+        buf = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256  # pack() does not count; MAVLink.send would
+        self._out(buf, addr, msg)
+
+    def _stream(self, cls, addr, *args) -> None:
+        """Send a stream message given as its constructor's arguments, packed without a message object
+        (`wire.StreamPacker`: the same bytes), unless a link model or a signing key needs the object."""
+        if self.drop is not None or self._signer is not None:
+            self._send(cls(*args), addr)
+            return
+        self._out(self._packer.pack(cls, *args), addr, None)
+
+    def _out(self, buf: bytes, addr, msg) -> None:
         self.stats["tx"] += 1
         if self.record is not None:
-            self.record(1, bytes(buf))
+            self.record(1, buf)
         if self._signer is None:
-            self.send(bytes(buf), addr)
+            self.send(buf, addr)
         else:  # the same message signed, for the links that leave the machine
-            self.send(bytes(buf), addr, signed=bytes(msg.pack(self._signer)))
+            signed = bytes(msg.pack(self._signer))
+            self._signer.seq = (self._signer.seq + 1) % 256
+            self.send(buf, addr, signed=signed)
 
     def receive(self, data: bytes, addr=None) -> None:
         """Parse and handle received bytes; nothing in them can raise out of here or corrupt the lists."""
@@ -355,25 +371,23 @@ class Vehicle:
             self.telemetry = tel
             t_ms = int(tel.t_s * 1000) & 0xFFFFFFFF
             hdg = int(round(math.degrees(tel.yaw_rad) % 360 * 100)) % 36000
-            self._send(M.MAVLink_global_position_int_message(
+            self._stream(M.MAVLink_global_position_int_message, TELEMETRY,
                 t_ms, int(round(tel.lat_deg * 1e7)), int(round(tel.lon_deg * 1e7)), int(round(tel.alt_amsl_m * 1000)),
                 int(round(tel.rel_alt_m * 1000)), _i16(tel.vel_n_mps * 100), _i16(tel.vel_e_mps * 100),
-                _i16(tel.vel_d_mps * 100), hdg), TELEMETRY)
-            self._send(M.MAVLink_attitude_message(t_ms, tel.roll_rad, tel.pitch_rad, _wrap_pi(tel.yaw_rad), 0.0, 0.0,
-                                                  0.0), TELEMETRY)
-            self._send(M.MAVLink_vfr_hud_message(tel.airspeed_mps, tel.groundspeed_mps, hdg // 100,
-                                                 max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps),
-                       TELEMETRY)
+                _i16(tel.vel_d_mps * 100), hdg)
+            self._stream(M.MAVLink_attitude_message, TELEMETRY, t_ms, tel.roll_rad, tel.pitch_rad,
+                         _wrap_pi(tel.yaw_rad), 0.0, 0.0, 0.0)
+            self._stream(M.MAVLink_vfr_hud_message, TELEMETRY, tel.airspeed_mps, tel.groundspeed_mps, hdg // 100,
+                         max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps)
             if slow:
                 sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                            | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
-                self._send(M.MAVLink_sys_status_message(sensors, sensors, sensors, 0,
-                                                        int(tel.voltage_v * 1000) & 0xFFFF, -1, tel.battery_pct,
-                                                        0, 0, 0, 0, 0, 0), TELEMETRY)
-                self._send(M.MAVLink_battery_status_message(
-                    0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
-                    [int(tel.voltage_v * 1000) & 0xFFFF] + [65535] * 9, -1, -1,
-                    int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct), TELEMETRY)
+                self._stream(M.MAVLink_sys_status_message, TELEMETRY, sensors, sensors, sensors, 0,
+                             int(tel.voltage_v * 1000) & 0xFFFF, -1, tel.battery_pct, 0, 0, 0, 0, 0, 0)
+                self._stream(M.MAVLink_battery_status_message, TELEMETRY,
+                             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
+                             [int(tel.voltage_v * 1000) & 0xFFFF] + [65535] * 9, -1, -1,
+                             int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct)
                 self._send(self._home_msg(), TELEMETRY)
                 # the periodic MISSION_CURRENT is a stream too (a change of the current item goes to every
                 # peer at once, from set_current); the mission layer's own GCS needs neither

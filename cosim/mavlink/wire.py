@@ -1,0 +1,82 @@
+"""MAVLink 2 frames for the telemetry streams, packed straight from pymavlink's message definitions.
+
+pymavlink packs a message by building a message object, a header object and a CRC object per frame (some
+8 us a frame); the streams send thousands of frames per simulated hour, most of them only into the `.tlog`.
+`StreamPacker.pack(cls, *args)` takes the arguments in the order of the message class's constructor
+(`cls.fieldnames`, extension fields optional and zero when left out) and writes the same bytes as
+`cls(*args).pack(mav)` from the class's own wire order, struct, CRC extra and message id: nothing about a
+message is restated here. The frame counts in the link's sequence (`mav.seq`), which it advances, as
+`MAVLink.send` does.
+"""
+
+from __future__ import annotations
+
+import operator
+import struct
+
+from pymavlink.dialects.v20 import common as M
+
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+STX_V2 = 0xFD
+
+
+_MCRF4XX = M.mcrf4xx  # pymavlink's fastcrc binding, None when fastcrc is not installed
+
+
+def _crc16(buf: bytes) -> int:
+    """CRC-16/MCRF4XX of `buf`, as pymavlink computes it."""
+    return _MCRF4XX(buf, 0xFFFF) if _MCRF4XX is not None else M.x25crc(buf).crc
+
+
+class _Plan:
+    """Where each wire-order value comes from in the constructor's arguments."""
+
+    __slots__ = ("crc_extra", "getter", "msg_id", "n_args", "slots", "unpacker")
+
+    def __init__(self, cls):
+        index = {name: i for i, name in enumerate(cls.fieldnames)}
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))  # in wire order
+        self.slots = tuple((index[name], lengths[name]) for name in cls.ordered_fieldnames)
+        self.n_args = len(cls.fieldnames)
+        # no arrays: all the arguments in wire order at C speed
+        self.getter = None if any(cls.array_lengths) else operator.itemgetter(*(i for i, _ in self.slots))
+        self.unpacker = cls.unpacker
+        self.crc_extra = bytes([cls.crc_extra])
+        self.msg_id = cls.id
+
+
+class StreamPacker:
+    """Packs frames of a pymavlink `MAVLink` object's system, component and sequence (unsigned)."""
+
+    def __init__(self, mav: M.MAVLink):
+        self.mav = mav
+        self._plans: dict[type, _Plan] = {}
+
+    def pack(self, cls, *args) -> bytes:
+        plan = self._plans.get(cls)
+        if plan is None:
+            plan = self._plans[cls] = _Plan(cls)
+        if len(args) > plan.n_args:
+            raise TypeError(f"{cls.__name__} takes {plan.n_args} fields, got {len(args)}")
+        n = len(args)
+        if plan.getter is not None and n == plan.n_args:
+            values = plan.getter(args)
+        else:
+            values = []
+            for i, length in plan.slots:
+                if length:
+                    values.extend(args[i] if i < n else (0,) * length)
+                else:
+                    values.append(args[i] if i < n else 0)
+        payload = plan.unpacker.pack(*values).rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros
+        mav = self.mav
+        mid = plan.msg_id
+        head = _HEADER.pack(STX_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF,
+                            mid >> 16)
+        mav.seq = (mav.seq + 1) % 256
+        body = head[1:] + payload
+        return head[:1] + body + _CRC.pack(_crc16(body + plan.crc_extra))
+
+
+__all__ = ["StreamPacker"]
