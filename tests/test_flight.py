@@ -343,3 +343,30 @@ def test_new_tecs_parameters_reach_the_compiled_step_and_the_altitude_shaper():
     rate = np.diff([f.alt_m for f in frames]) * 2.0
     assert rate.max() < slow.climb_max_mps + 0.3  # the default limit (2.5 m/s) would climb at about 2 m/s
     assert rate.max() > 0.5 * slow.climb_max_mps
+
+
+@pytest.mark.parametrize("wind10_mps, from_deg, turbulence, seed", [
+    (11.0, 180.0, "severe", 44), (13.7, 135.0, "light", 83), (14.0, 270.0, "moderate", 7)])
+def test_a_launch_faces_into_the_wind_and_climbs_out_in_a_strong_wind(wind10_mps, from_deg, turbulence, seed):
+    """A catapult launch faces into the wind, whichever way it blows, and climbs out without touching the
+    sea. The first two are soak cases (benchmarks/soak_outcomes.py, runs 44 and 83) whose launch, fixed
+    facing north, stalled into the sea in the climb-out downwind within a minute."""
+    rad = math.radians(from_deg)
+    wind = ForcingSource(ConstantVector(0.0, 0.0), ConstantVector(-wind10_mps * math.sin(rad),
+                                                                   -wind10_mps * math.cos(rad)))
+    m = JSBSimFlight(FRAME, T0, wind, V, H, 3600.0, square_footprint(100.0), np.random.default_rng([seed, 1]),
+                     start="takeoff", turbulence=turbulence)
+    assert abs(math.remainder(m.start_heading_deg - from_deg, 360.0)) < 0.5
+    assert abs(math.remainder(math.degrees(m.frame().heading_rad) - from_deg, 360.0)) < 3.0
+    m.set_waypoints([Waypoint(0.0, 10000.0)])
+    frames = fly(m, 60.0)
+    assert m.failure is None and len(frames) == 120
+    assert frames[-1].alt_m > H - 15.0
+
+
+def test_calm_air_and_an_air_start_keep_the_default_heading():
+    calm = JSBSimFlight(FRAME, T0, wind_at_100m(0.3, 0.2), V, H, 3600.0, square_footprint(100.0),
+                        np.random.default_rng(2), start="takeoff")
+    air = JSBSimFlight(FRAME, T0, wind_at_100m(0.0, 14.0), V, H, 3600.0, square_footprint(100.0),
+                       np.random.default_rng(2))
+    assert calm.start_heading_deg == 0.0 and air.start_heading_deg == 0.0

@@ -48,6 +48,7 @@ TURBULENCE_LEVELS = ("off", "light", "moderate", "severe")
 # level): released wings level at 3 m with 1.25 x the 12 m/s stall speed, then the TAKEOFF climb-out.
 LAUNCH_HEIGHT_M = 3.0
 LAUNCH_AIRSPEED_MPS = 15.0
+LAUNCH_CALM_MPS = 1.0  # below this wind a launch keeps its default heading (north)
 FLIGHT_TIME_LIMIT_FACTOR = 3.0  # max_flight_s default: this times the battery's design endurance
 POWER_CURVE_SPEEDS_MPS = tuple(float(v) for v in range(13, 29))  # trimmed until trim fails or throttle is high
 RETURN_THROTTLE_MAX = 0.95  # the return plans only speeds trimmed at or below this throttle (gust headroom)
@@ -161,7 +162,7 @@ class FlyingModel(ABC):
                  rng: np.random.Generator | None = None, turbulence: str = "off",
                  area_half_size_m: float | None = None, physics_hz: int = 120, guidance_hz: int = 10,
                  frame_hz: int = 2, start: str = "air", start_east_m: float = 0.0, start_north_m: float = 0.0,
-                 start_heading_deg: float = 0.0, home: tuple[float, float] = (0.0, 0.0),
+                 start_heading_deg: float | None = None, home: tuple[float, float] = (0.0, 0.0),
                  estimator: str = "truth", loiter_radius_m: float = LOITER_RADIUS_M,
                  wind_update_s: float = 5.0, bank_max_deg: float = 40.0, max_flight_s: float | None = None):
         check_rates(physics_hz, guidance_hz, frame_hz)
@@ -194,6 +195,9 @@ class FlyingModel(ABC):
         if start == "takeoff":
             start_east_m, start_north_m = self.home
         self._home_latlon = tuple(float(v) for v in frame.to_latlon(*self.home))
+        if start_heading_deg is None:
+            start_heading_deg = self.launch_heading_deg(start, start_east_m, start_north_m)
+        self.start_heading_deg = float(start_heading_deg)
         self.plant, cruise = self._make_plant(rng, start, float(start_east_m), float(start_north_m),
                                               float(start_heading_deg))
         est_rng = np.random.default_rng(rng.integers(0, 2 ** 63 - 1))
@@ -217,6 +221,18 @@ class FlyingModel(ABC):
         self.ditch_position: tuple[float, float] | None = None  # where an empty battery brought it down
         self.estimate: NavState = self._state  # what the autopilot flew on in the last tick
         self._pose = self._pose_of(self._state)
+
+    def launch_heading_deg(self, start: str, east_m: float, north_m: float) -> float:
+        """Where the aircraft points at the start: a catapult launch faces into the wind at launch height, as
+        crews launch (climbing out downwind, the wind's growth with height is a loss of airspeed: in 12-16 m/s
+        of wind the climb-out stalls into the sea); in calm air (< LAUNCH_CALM_MPS), and in the air, north."""
+        if start != "takeoff":
+            return 0.0
+        lat, lon = (float(v) for v in self.frame_ref.to_latlon(east_m, north_m))
+        we, wn = self._wind(lat, lon, LAUNCH_HEIGHT_M)
+        if math.hypot(we, wn) < LAUNCH_CALM_MPS:
+            return 0.0
+        return math.degrees(math.atan2(-we, -wn)) % 360.0
 
     @abstractmethod
     def _make_plant(self, rng, start: str, east_m: float, north_m: float, heading_deg: float
