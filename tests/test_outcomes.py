@@ -259,6 +259,51 @@ def test_a_mission_rtl_item_and_a_ground_station_rtl_pass_through_the_commander(
         assert m.mode == cmd.RTL and layer.vehicle.mode == "RTL"
 
 
+def test_a_ground_stations_command_ack_says_what_the_commander_decided():
+    """A mode command is acknowledged only once the commander has decided: AUTO during an energy RTL (which
+    owns the aircraft) is TEMPORARILY_REJECTED, not ACCEPTED; a LOITER before it is ACCEPTED."""
+    from cosim.mavlink.layer import MavlinkMissionLayer
+    from pymavlink.dialects.v20 import common as M
+
+    m = model(PointMassFlight)
+    layer = MavlinkMissionLayer(m, FRAME, (0.0, 0.0), area_half_size_m=30_000.0, start_time=T0)
+    parser = M.MAVLink(None)
+    acks = []
+    send = layer.vehicle.send
+
+    def spy(buf, addr, signed=None):
+        acks.extend(x for x in parser.parse_buffer(buf) or []
+                    if x.get_type() == "COMMAND_ACK" and x.target_system == 255)  # (not the layer's own GCS)
+        send(buf, addr) if signed is None else send(buf, addr, signed=signed)
+
+    layer.vehicle.send = spy
+
+    def command(mode):
+        msg = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                             {"AUTO": 10, "LOITER": 12}[mode], 0, 0, 0, 0, 0)
+        msg._header = M.MAVLink_header(msg.id, srcSystem=255, srcComponent=190)
+        layer.vehicle._handle(msg, None)
+
+    try:
+        layer.set_waypoints([Waypoint(0.0, 6000.0)])
+        for _ in range(60):
+            layer.step()
+        command("LOITER")
+        assert acks == []  # not before the commander decided (on the loop thread, between frames)
+        layer.step()
+        assert [a.result for a in acks] == [M.MAV_RESULT_ACCEPTED] and m.mode == cmd.LOITER
+        m.energy_left_wh = m.battery.reserve_wh + 1.0  # the reserve: the energy failsafe's RTL
+        layer.step()
+        assert m.mode == cmd.RTL
+        command("AUTO")
+        layer.step()
+        assert [a.result for a in acks] == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED]
+        assert m.mode == cmd.RTL and layer.vehicle.mode == "RTL"
+        assert all(a.target_system == 255 and a.command == M.MAV_CMD_DO_SET_MODE for a in acks)
+    finally:
+        layer.close()
+
+
 # --- TECS, determinism ------------------------------------------------------------------------------------
 
 

@@ -251,11 +251,11 @@ class MavlinkMissionLayer:
     def _command(self, name: str, arg) -> None:
         """A ground station's command, applied on the loop thread: mode changes are requests to the commander."""
         model = self.model
-        if name == "mode" and arg in ("RTL", "LOITER"):
-            self._request(arg, "gcs")
-        elif name == "mode" and arg == "AUTO":
-            if self._request("AUTO", "gcs") and self.log.uploads and self._nav is not None:
+        if name == "mode" and arg in ("RTL", "LOITER", "AUTO"):
+            granted = self._request(arg, "gcs")
+            if granted and arg == "AUTO" and self.log.uploads and self._nav is not None:
                 self._activate(len(self.log.uploads) - 1, self.vehicle.current)
+            self.vehicle.mode_answered(arg, granted)  # the ground station's COMMAND_ACK says what was decided
         elif name in ("mission_start", "set_current"):
             if self.log.uploads and (getattr(model, "mode", None) != "RTL" or self._request("AUTO", "gcs")):
                 self._activate(len(self.log.uploads) - 1, int(arg))

@@ -201,6 +201,7 @@ class Vehicle:
         # mode_owner: a commander behind the vehicle decides mode requests (on_command "mode") and reports the
         # mode it chose through set_mode; without one the vehicle takes the requested mode itself
         self.mode_owner = mode_owner
+        self._mode_acks: list[tuple] = []  # (mode, command, sysid, compid, addr) waiting for the commander
         self.armed = True  # the simulation launches armed; a GCS may disarm on paper only
         if params is None or isinstance(params, dict):
             params = static_table(DEFAULT_PARAMS if params is None else params)
@@ -621,15 +622,14 @@ class Vehicle:
             else:
                 result = M.MAV_RESULT_DENIED
         elif c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            self._change_mode("RTL")
-            result = M.MAV_RESULT_ACCEPTED
+            result = self._mode_command("RTL", c, msg, addr)
         elif c == M.MAV_CMD_DO_SET_MODE:
             mode = None
             if _finite(p[1], p[2]):
                 # PX4 style (p2 main mode, p3 sub mode) first, then ArduPilot style (p2 the custom mode)
                 mode = PX4_MODES.get((int(p[1]), int(p[2]))) if int(p[2]) else None
                 mode = mode or MODE_OF_CUSTOM.get(int(p[1]))
-            result = M.MAV_RESULT_ACCEPTED if self._change_mode(mode) else M.MAV_RESULT_DENIED
+            result = self._mode_command(mode, c, msg, addr)
         elif c == M.MAV_CMD_DO_SET_MISSION_CURRENT:
             ok = _finite(p[0]) and self._set_current_from_gcs(int(p[0]))
             result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
@@ -644,9 +644,37 @@ class Vehicle:
             if maker is not None:
                 result = M.MAV_RESULT_ACCEPTED
                 after = maker()
-        self._send(M.MAVLink_command_ack_message(c, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()), addr)
+        if result is not None:  # None: a mode change the commander answers (mode_answered)
+            self._send(M.MAVLink_command_ack_message(c, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()),
+                       addr)
         if after is not None:
             self._send(after, addr)
+
+    def _mode_command(self, mode: str | None, command: int, msg, addr) -> int | None:
+        """A mode change by COMMAND_LONG. Without a commander behind the vehicle it is taken and ACCEPTED at
+        once; with one, an external ground station's ACK waits for its decision (`mode_answered`), so it is never told
+        ACCEPTED for a change the commander refuses (a failsafe RTL owns the aircraft, a launch is on)."""
+        if mode not in ("AUTO", "RTL", "LOITER"):
+            return M.MAV_RESULT_DENIED
+        if not self.mode_owner or self.commit_is_internal:
+            # (the mission layer's own ground station starts the mission from inside the loop, lockstep: it
+            # cannot wait for a decision the loop takes after the call returns)
+            self._change_mode(mode)
+            return M.MAV_RESULT_ACCEPTED
+        self._mode_acks.append((mode, command, msg.get_srcSystem(), msg.get_srcComponent(), addr))
+        self._change_mode(mode)
+        return None
+
+    def mode_answered(self, mode: str, granted: bool) -> None:
+        """The commander's decision on a mode a ground station asked for: its COMMAND_ACK goes out now,
+        ACCEPTED, or TEMPORARILY_REJECTED (valid, but not now: MAVLink's word for a refused mode change)."""
+        with self.lock:
+            for i, (m, command, sysid, compid, addr) in enumerate(self._mode_acks):
+                if m == mode:
+                    del self._mode_acks[i]
+                    result = M.MAV_RESULT_ACCEPTED if granted else M.MAV_RESULT_TEMPORARILY_REJECTED
+                    self._send(M.MAVLink_command_ack_message(command, result, 0, 0, sysid, compid), addr)
+                    return
 
     def _h_param_list(self, msg, addr) -> None:
         for name in self.params.names():
