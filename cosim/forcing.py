@@ -481,6 +481,11 @@ class ForcingSource:
     def __repr__(self) -> str:
         return f"ForcingSource(current={self.current.kind}, wind={self.wind.kind}, files={list(self.files)})"
 
+    @property
+    def wind_is_uniform(self) -> bool:
+        """The wind is the same everywhere at a time (synthetic and constant fields; a file's is not)."""
+        return self.wind.kind in ("synthetic", "constant")
+
     # -- OpenDrift --------------------------------------------------------------------------------
 
     def opendrift_readers(self) -> list:

@@ -345,11 +345,14 @@ class FlyingModel(ABC):
         11 km out, nothing for a wind sample), so no projection runs here."""
         s = self._state
         hla, hlo = self._home_latlon
-        we = wn = 0.0
-        for la, lo in ((lat, lon), (0.5 * (lat + hla), 0.5 * (lon + hlo)), (hla, hlo)):
-            e, n = self._wind(la, lo, self.altitude_m)
-            we += e / 3.0
-            wn += n / 3.0
+        if self.forcing is None or self.forcing.wind_is_uniform:  # one sample is the mean of three
+            we, wn = self._wind(lat, lon, self.altitude_m)
+        else:
+            we = wn = 0.0
+            for la, lo in ((lat, lon), (0.5 * (lat + hla), 0.5 * (lon + hlo)), (hla, hlo)):
+                e, n = self._wind(la, lo, self.altitude_m)
+                we += e / 3.0
+                wn += n / 3.0
         ret = _energy.plan_return(s.east_m, s.north_m, self.home[0], self.home[1], we, wn, self.power_curve,
                                   self.autopilot.cruise_airspeed_mps, s.alt_m, self.autopilot.navigator.altitude_m,
                                   self.speed_margin_mps)

@@ -824,6 +824,8 @@ class UdpVehicleLink:
 
     def _send(self, buf: bytes, addr, signed: bytes | None = None) -> None:
         if addr == TELEMETRY:
+            if not self.telemetry_to:
+                return  # no live link takes the streams (the tlog has them)
             targets = [(i, p) for i, peers in enumerate(self._peers) if i in self.telemetry_to for p in peers]
         elif addr is not None:
             targets = [addr]
