@@ -6,17 +6,19 @@ simulated flight. Full loop:
 JSBSim aircraft with the kalman estimator and the attitude-true camera, the belief update every frame; the
 truth is hidden so the search flies until the battery's reserve sends it home. A short warm-up run first
 loads (or, on a fresh checkout, compiles) the numba kernels. Prints physics steps per second of bare
-JSBSim and of the loop without and with the MAVLink mission layer, their ratio (issue 3's target: >= 0.5),
+JSBSim and of the loop without and with the MAVLink mission layer, their ratio (targets: >= 0.5 for the loop, >= 0.55 through MAVLink),
 and the real-time factor (target: >= 300 x on one core). These machines are shared and a run's speed
 moves by up to 30 %, so bare and both loops are measured ROUNDS times, interleaved, and each figure is
 its best round (a figure is never better than what the code can do; the best round is the least
-disturbed one).
+disturbed one). The same ratios by CPU time (every thread of the process, MAVSDK's included, against bare
+JSBSim's CPU time) follow: on a loaded machine they move less than the wall-clock ones.
 
     python benchmarks/bench_cosim.py
 """
 
 from __future__ import annotations
 
+import resource
 import time
 
 from cosim import drift, loop, scenario
@@ -27,18 +29,26 @@ PHYSICS_HZ = 120
 BARE_REPEATS = 3
 
 
-def bare_steps_per_s() -> float:
+def cpu_s() -> float:
+    """CPU seconds of this process, all threads (MAVSDK runs in process, as a C library on its own threads)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    return me.ru_utime + me.ru_stime
+
+
+def bare_steps_per_s() -> tuple[float, float]:
+    """(steps per wall second, steps per CPU second), each the best of BARE_REPEATS minutes."""
     fdm = ac.new_fdm(1.0 / PHYSICS_HZ)
     ac.trim_cruise(fdm, 18.0, 100.0, ac.battery_for_endurance(3600.0))
     run = fdm.run
-    best = 0.0
+    best = best_cpu = 0.0
     for _ in range(BARE_REPEATS):
         n = 60 * PHYSICS_HZ
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         for _ in range(n):
             run()
         best = max(best, n / (time.perf_counter() - t0))
-    return best
+        best_cpu = max(best_cpu, n / max(cpu_s() - c0, 1e-9))
+    return best, best_cpu
 
 
 _preload()
@@ -57,24 +67,28 @@ loop.run(warm, seed=1)
 print(f"warm-up run (kernels loaded or compiled): {time.perf_counter() - t0:.1f} s")
 
 ROUNDS = 2
-bare = 0.0
+TARGETS = {"full loop": 0.5, "full loop + MAVLink": 0.55}
+bare = bare_cpu = 0.0
 best: dict[str, tuple] = {}
 for _ in range(ROUNDS):
-    bare = max(bare, bare_steps_per_s())
+    b, bc = bare_steps_per_s()
+    bare, bare_cpu = max(bare, b), max(bare_cpu, bc)
     for label, mavlink in (("full loop", False), ("full loop + MAVLink", True)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         res = loop.run(sc, instance=inst, drift_result=cloud, mavlink=mavlink)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, cpu_s() - c0
         if label not in best or wall < best[label][1]:
-            best[label] = (res, wall)
-results = [(label, res, wall) for label, (res, wall) in best.items()]
+            best[label] = (res, wall, best.get(label, (None, None, cpu))[2])
+        best[label] = best[label][:2] + (min(cpu, best[label][2]),)
+results = [(label, res, wall, cpu) for label, (res, wall, cpu) in best.items()]
 
 print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time), best of "
       f"{ROUNDS * BARE_REPEATS} minutes simulated; loops: best of {ROUNDS} rounds")
-for label, res, wall in results:
+for label, res, wall, cpu in results:
     full = res.sim_time_s * PHYSICS_HZ / wall
     print(f"{label + ':':<21} {full:9.0f} steps/s ({res.sim_time_s / wall:6.0f} x real time): "
-          f"{res.sim_time_s:.0f} s flown in {wall:.1f} s wall, planner {res.planner_wall_s:.2f} s, "
-          f"{len(res.track['t_s'])} sensor frames, ended: {res.end_reason}")
-    print(f"  ratio to bare:       {full / bare:9.2f}  (target >= 0.5); a 2 h search takes "
-          f"{7200.0 / (res.sim_time_s / wall):.1f} s wall (target >= 300 x real time)")
+          f"{res.sim_time_s:.0f} s flown in {wall:.1f} s wall ({cpu:.1f} s CPU, every thread), planner "
+          f"{res.planner_wall_s:.2f} s, {len(res.track['t_s'])} sensor frames, ended: {res.end_reason}")
+    print(f"  ratio to bare:       {full / bare:9.2f}  (target >= {TARGETS[label]}); by CPU time "
+          f"{res.sim_time_s * PHYSICS_HZ / cpu / bare_cpu:.2f} (bare {bare_cpu:.0f} steps per CPU s); a 2 h "
+          f"search takes {7200.0 / (res.sim_time_s / wall):.1f} s wall (target >= 300 x real time)")
