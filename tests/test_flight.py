@@ -351,6 +351,8 @@ def test_a_launch_faces_into_the_wind_and_climbs_out_in_a_strong_wind(wind10_mps
     """A catapult launch faces into the wind, whichever way it blows, and climbs out without touching the
     sea. The first two are soak cases (benchmarks/soak_outcomes.py, runs 44 and 83) whose launch, fixed
     facing north, stalled into the sea in the climb-out downwind within a minute."""
+    from cosim.flight.flying import LAUNCH_AIRSPEED_MPS
+
     rad = math.radians(from_deg)
     wind = ForcingSource(ConstantVector(0.0, 0.0), ConstantVector(-wind10_mps * math.sin(rad),
                                                                    -wind10_mps * math.cos(rad)))
@@ -358,6 +360,8 @@ def test_a_launch_faces_into_the_wind_and_climbs_out_in_a_strong_wind(wind10_mps
                      start="takeoff", turbulence=turbulence)
     assert abs(math.remainder(m.start_heading_deg - from_deg, 360.0)) < 0.5
     assert abs(math.remainder(math.degrees(m.frame().heading_rad) - from_deg, 360.0)) < 3.0
+    # released at the launch airspeed through the air (the first track row said the ground speed, 5 m/s)
+    assert m.frame().airspeed_mps == pytest.approx(LAUNCH_AIRSPEED_MPS, abs=0.05)
     m.set_waypoints([Waypoint(0.0, 10000.0)])
     frames = fly(m, 60.0)
     assert m.failure is None and len(frames) == 120

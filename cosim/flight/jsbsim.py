@@ -123,6 +123,8 @@ class JSBSimPlant:
         self._conv = PointConverter(frame, REF_REFRESH_M)
         self._last_latlon = (lat, lon)
         self._s = self._read()
+        if we or wn:  # JSBSim's true airspeed was computed in run_ic, before the wind: the trim's holds
+            self._s = self._s._replace(airspeed_mps=v0)
 
     def _restart_in_wind(self, heading_deg: float, theta_rad: float, we: float, wn: float) -> None:
         """Re-initialise the trimmed aircraft moving with the air mass.
