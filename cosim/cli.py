@@ -329,8 +329,9 @@ def cmd_rehearse(args) -> int:
     if sc is not None and args.seed is not None:
         sc = sc.with_overrides(seed=args.seed)
     out = args.out or Path("runs") / f"rehearse-{args.plan.stem}"
-    with outdir.staging(out, "rehearse") as tmp:  # refused unless new, empty or cosim's; tmp gone on errors
-        report = _rehearse.rehearse(args.plan, sc, tmp, wind=wind, turbulence=args.turbulence)
+    outdir.check(out)  # before the flight: never write into (or wipe) a folder cosim did not make
+    # written as a run's folder (cosim.report.write_run: staged, all at once or nothing)
+    report = _rehearse.rehearse(args.plan, sc, out, wind=wind, turbulence=args.turbulence)
     print("\n".join(_rehearse.summary_lines(report, out)))
     return 0 if report["status"] == "ok" else 1  # a flight that failed (2 is bad input)
 

@@ -5,6 +5,11 @@ The loop is the same for every flight model: the flight model yields frames (pos
 applies the negative information to each unfound target's particles inside the footprint, checks the
 hidden truth with the detection model, and asks the planner again on mission end, on a find, and on the
 planner's own schedule.
+
+A rehearsal (cosim.rehearse) is a run whose mission comes from a file (`FileMission`): the same loop, sensing
+and belief, but the file's items are uploaded once over MAVLink and flown as they are, never replanned; the
+file's RTL item (through the commander, as a "rehearsal" request) or the energy reserve sends the aircraft
+home.
 """
 
 from __future__ import annotations
@@ -43,6 +48,21 @@ class Find:
 
 
 @dataclass
+class FileMission:
+    """A mission from a file, flown as it is: uploaded once, never replanned (`cosim rehearse`)."""
+
+    items: list  # cosim.mission.Item, as read (and checked) from the file
+    home: tuple[float, float]  # the plan's home in the local frame (east, north)
+    home_alt_amsl_m: float = 0.0
+    fence: list = field(default_factory=list)
+    rally: list = field(default_factory=list)
+    start: str = "air"  # "takeoff": launched from home; "air": over home at altitude_m, heading_deg
+    altitude_m: float = 100.0  # flown before the first item
+    heading_deg: float = 0.0
+    ends_with_rtl: bool = False  # the file's last item returns home: RTL when the items are done
+
+
+@dataclass
 class RunResult:
     scenario: Scenario
     instance: _drift.Instance
@@ -65,6 +85,7 @@ class RunResult:
     failure: str | None = None
     mission_log: object | None = None  # the MAVLink layer's MissionLog (flying models), for the exports
     ditch_position: tuple[float, float] | None = None  # where an empty battery brought the aircraft down
+    rehearsal: dict | None = None  # what a rehearsal adds (cosim.rehearse): the plan, its wind, items, landing
 
     def summary(self) -> dict:
         sc = self.scenario
@@ -112,6 +133,7 @@ class RunResult:
                 "camera_mount": sc.uav.camera_mount,
                 "estimator": sc.uav.estimator if self.flight != "grid" else None,
             },
+            **({} if self.rehearsal is None else {"rehearsal": self.rehearsal}),
         }
 
     @property
@@ -142,7 +164,7 @@ def _views(result: _drift.DriftResult, belief: Belief):
 def run(scenario: Scenario, planner: str | None = None, flight: str | None = None, seed: int | None = None,
         drift_result: _drift.DriftResult | None = None, instance: _drift.Instance | None = None,
         live: list[str] | None = None, realtime: float | None = None, mavlink: bool = True,
-        mavlink_key: bytes | None = None) -> RunResult:
+        mavlink_key: bytes | None = None, mission: FileMission | None = None, watch=None) -> RunResult:
     """Fly one scenario instance with one planner and flight model; the drift is cached per instance.
 
     The flying models get their missions as real MAVLink missions: MAVSDK (ground station) uploads every
@@ -150,13 +172,19 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     (cosim.mavlink.layer). `live` adds outgoing links for an external ground station and `realtime` paces
     the simulation at that many times wall time (None: as fast as it goes). `mavlink=False` hands the
     waypoints to the navigator directly (only for measuring what the MAVLink layer costs).
+
+    `mission` flies a file's mission instead of a planner's (a rehearsal; flying models only): the planner is
+    "rehearsal". `watch(frame, model)` is called after every frame (a rehearsal's own measurements).
     """
-    planner = planner or scenario.search.planner
+    planner = "rehearsal" if mission is not None else planner or scenario.search.planner
     flight = flight or scenario.search.flight
     if flight not in _flight.FLIGHT_MODELS:
         raise ScenarioError(scenario.source, "search.flight",
                             f"unknown flight model '{flight}'; available: {', '.join(_flight.FLIGHT_MODELS)}")
-    plan_obj = make_planner(scenario, planner)
+    if mission is not None and flight == "grid":
+        raise ScenarioError(scenario.source, "search.flight", "a mission from a file needs a flying model "
+                            "(pointmass or jsbsim), not grid")
+    plan_obj = None if mission is not None else make_planner(scenario, planner)
     instance = instance or _drift.make_instance(scenario, seed)
     result = drift_result or _drift.drift(instance)
     # The run's wall time starts here: the landmask load (once per process) and the drift have their own.
@@ -164,20 +192,24 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
 
     sc = scenario
     grid = CellGrid(sc.search.cell_m, sc.search.grid_size_m / 2.0)
-    home = (0.0, 0.0)  # the takeoff is the frame origin
-    model = _flight.from_scenario(flight, sc, instance, grid, home)
+    home = (0.0, 0.0) if mission is None else mission.home  # a planner's takeoff is the frame origin
+    model = (_flight.from_scenario(flight, sc, instance, grid, home) if mission is None
+             else _mission_model(flight, sc, instance, mission))
     flying = model.flies
-    layered = flying and mavlink
+    layered = flying and (mavlink or mission is not None)
     pacer = None
     if layered:
         from cosim.mavlink.layer import MavlinkMissionLayer, Pacer
 
         pacer = Pacer(realtime) if realtime else None
-        model = MavlinkMissionLayer(model, instance.frame, home, altitude_m=sc.uav.altitude_m,
-                                    airspeed_mps=sc.uav.airspeed_mps, area_half_size_m=sc.search.grid_size_m / 2.0,
-                                    start_time=sc.start_time, live=live, mavlink_key=mavlink_key)
+        # a file's mission: its own fence and rally points (none: no area fence), its home's AMSL altitude
+        where = (dict(altitude_m=sc.uav.altitude_m, area_half_size_m=sc.search.grid_size_m / 2.0) if mission is None
+                 else dict(altitude_m=mission.altitude_m, home_alt_amsl_m=mission.home_alt_amsl_m, takeoff=False))
+        model = MavlinkMissionLayer(model, instance.frame, home, airspeed_mps=sc.uav.airspeed_mps,
+                                    start_time=sc.start_time, live=live, mavlink_key=mavlink_key, **where)
     try:
-        out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer)
+        out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer,
+                   mission, watch)
     except BaseException:
         if layered:
             try:
@@ -190,8 +222,28 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     return out
 
 
+def _mission_model(flight: str, sc: Scenario, instance: _drift.Instance, mission: FileMission):
+    """The flying model for a file's mission: the scenario's aircraft, forcing and camera, started from the
+    plan's home (launched, or in the air heading for the first leg) at the mission's first altitude, with no
+    area failsafe (a plan may fly anywhere; its fence is its own)."""
+    from cosim import forcing as _forcing
+
+    fov = sc.uav.camera_fov_deg
+    return _flight.make(flight, frame=instance.frame, start_time=sc.start_time, forcing=_forcing.build(sc),
+                        airspeed_mps=sc.uav.airspeed_mps, altitude_m=mission.altitude_m,
+                        endurance_s=sc.uav.endurance_s,
+                        footprint_fn=coverage_footprint_fn(Camera(fov, fov, mounting=sc.uav.camera_mount)),
+                        rng=_drift.stream(instance.seed, "turbulence"),
+                        turbulence=sc.forcing.turbulence if flight == "jsbsim" else "off",  # as from_scenario
+                        area_half_size_m=None,
+                        frame_hz=sc.search.frame_hz, start=mission.start, start_east_m=mission.home[0],
+                        start_north_m=mission.home[1], start_heading_deg=mission.heading_deg, home=mission.home,
+                        estimator=sc.uav.estimator, bank_max_deg=sc.uav.bank_max_deg)
+
+
 def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, planner: str, flight: str, plan_obj,
-         model, grid: CellGrid, home: tuple[float, float], flying: bool, wall0: float, pacer) -> RunResult:
+         model, grid: CellGrid, home: tuple[float, float], flying: bool, wall0: float, pacer,
+         mission: FileMission | None = None, watch=None) -> RunResult:
     pod = sc.search.detection.pod
     detection = make_detection(sc, flight)  # the belief and the truth's detector both use it
     sweep_width_m = detection.sweep_width_m()
@@ -298,6 +350,8 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
             footprints.append((frame.t_s, frame.footprint.corners()))
         if frame.t_s - pos_curve[-1][0] >= POS_CURVE_STEP_S:
             pos_curve.append((frame.t_s, _pos(belief)))
+        if watch is not None:
+            watch(frame, model)
 
     def record_end(last_frame: Frame) -> Frame:
         """The track ends where the flight ended, between two sensor frames; returns the last frame."""
@@ -313,12 +367,19 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
     # The first frame stands for one move (grid) or one sensor period (flying models) of looking.
     first_dt_s = grid.cell_m / sc.uav.airspeed_mps if not flying else 1.0 / sc.search.frame_hz
     sense(frame, first_dt_s)
-    plan = ask(frame)
+    if mission is None:
+        plan = ask(frame)
+    else:  # the file's items, once, as they are; the navigator reads its altitude for loiter-to-altitude
+        flown = model.model  # (the MAVLink layer's)
+        flown.autopilot.navigator.alt_m_fn = lambda: flown.estimate.alt_m
+        model.upload_items(mission.items, mission.fence, mission.rally)
+        plan = Plan((), replan_on_complete=False, replan_on_find=False, label="")
     plan_t = frame.t_s
     end_reason = "endurance"
     idle = 0
+    searching = n_targets > 0  # with no targets (a rehearsal without any) the flight alone decides the end
     while True:
-        if not belief.active():
+        if searching and not belief.active():
             end_reason = "all targets found"
             break
         nxt = model.step()
@@ -328,8 +389,11 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
                 if flying:
                     frame = record_end(frame)
                 break
+            if mission is not None and mission.ends_with_rtl and model.mode != "RTL":
+                model.request_rtl("rehearsal", "mission RTL")  # the file's RTL item: fly home, the flight ends there
+                continue
             if not plan.replan_on_complete:
-                end_reason = "mission complete"
+                end_reason = "mission complete" if mission is None else "mission complete: circling the last waypoint"
                 break
             idle += 1
             if idle > 2:  # the planner keeps returning nothing left to fly
@@ -344,7 +408,7 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
             pacer.wait_until(frame.t_s)
         record(frame)
         found = sense(frame, frame_dt_s)
-        if not belief.active():
+        if searching and not belief.active():
             end_reason = "all targets found"
             break
         if (found and plan.replan_on_find) or (
@@ -380,7 +444,7 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
     failure = getattr(model, "failure", None)
     return RunResult(sc, instance, result, planner, flight, metrics, track_cols, finds, n_plans, end_reason, t_end,
                      time.perf_counter() - wall0, planner_wall, status="failed" if failure else "ok", labels=labels,
-                     weights=belief.weights, footprints=footprints, energy_start_wh=energy_start, failure=failure,
+                     weights=belief.weights if n_targets else None, footprints=footprints, energy_start_wh=energy_start, failure=failure,
                      mission_log=getattr(model, "log", None) if flying else None,
                      ditch_position=getattr(model, "ditch_position", None))
 
@@ -422,4 +486,6 @@ def _pos(belief: Belief) -> float:
     A found target's weights freeze at the find, so this is the expected success of the path, not the
     luck of the draw; it is what the search-theory bound limits.
     """
+    if not belief.n_targets:
+        return 0.0
     return max(0.0, 1.0 - float(np.mean([belief.mass(k) for k in range(belief.n_targets)])))

@@ -3,29 +3,36 @@ module), and `rehearse` flies a QGroundControl `.plan` or QGC WPL 110 file with 
 Earth, and reports what it would do (duration, energy, reserve, items reached, landing, cross-track error,
 bank, swept area, the wind it flew in and, with a scenario's targets, the probability the plan finds them).
 
+A rehearsal is a run whose mission comes from a file: `cosim.loop.run` with a `FileMission` flies it (the
+file's items uploaded once over MAVLink to our vehicle endpoint and flown as they are, never replanned; the
+file's RTL item, or the energy reserve, sends the aircraft home through the commander), senses with the
+scenario's detection model (`[search.detection]`) into the same belief, and `cosim.report.write_run` writes
+the same folder as a run's (summary.json with a "rehearsal" section, track.csv with lat/lon, report.html,
+map.png, run.kml, the GeoJSON files, probability.nc, mission.plan, flown.plan, mission.waypoints,
+flight.tlog). What is left here is what only a rehearsal has:
+
 The file is read and checked first (cosim.planfile): a defect stops with one ScenarioError before anything
 is drifted or flown.
 
 Where: home is the plan's planned home, else its first position item (warned). A plan inside the scenario's
 area (every position within search.grid_size_m / 2 of the scenario's takeoff) flies in the scenario's local
 frame, in its forcing, over its drifting targets. Any other plan flies in a local frame centred on its own
-home, in calm air or the wind given (`wind=(speed m/s, from deg)`, `turbulence`), with no targets: nothing is
-drifted and OpenDrift is not loaded. The report says which wind it flew in.
+home (the scenario's takeoff moved there), in calm air or the wind given (`wind=(speed m/s, from deg)`,
+`turbulence`), with no targets: nothing is drifted and OpenDrift is not loaded. A scenario wind from files
+counts only where the files cover the plan's box over the scenario's time span; elsewhere the plan flies in
+calm air (or the wind given). The report says which wind it flew in.
 
 Altitudes: everything is flown as height above home (the model's ground plane is home's level); AMSL items
 count against home's AMSL altitude, terrain-frame items as height above home (warned); an item whose altitude
 is null holds the altitude flown before it (warned, cosim.mission.hold_altitudes).
 
-The items go to the aircraft as a MAVLink mission: MAVSDK uploads them as they are to our vehicle endpoint
-(cosim.mavlink.layer), whose committed mission the navigator flies, exactly as in `cosim run`. The
-probability of finding is the belief's: every frame's newly covered footprint removes the detection POD from
-the particles inside it (negative information, as the run loop does), and 1 - the weight left is the chance
-the plan would have found the target (the hidden truth plays no part: this is the plan's worth, not one
-draw's luck).
+The probability of finding is the run's belief POS: every frame's footprint removes the detection model's
+probability from the particles inside it (negative information), and 1 - the weight left is the chance the
+plan would have found the target. The hidden truth plays no part (it is kept out of every camera's view):
+this is the plan's worth, not one draw's luck, and no find ends a rehearsal early.
 
 Outcome: "ok", or "failed" with the reason (sea impact, stall, battery exhausted, a landing outside the
-acceptance radius, still flying at 1.5 x the battery's endurance at cruise power); the CLI exits 1 for a
-failed rehearsal.
+acceptance radius, the flight's time limit); the CLI exits 1 for a failed rehearsal.
 """
 
 from __future__ import annotations
@@ -36,7 +43,6 @@ import json
 import math
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -44,6 +50,12 @@ from cosim.scenario import Scenario, ScenarioError
 
 LAND_HEIGHT_MAX_M = 10.0  # a landing ends at the land point at most this high (the model has no ground contact)
 EARTH_RADIUS_M = 6_371_008.8
+REACHED_COMMANDS = (16, 17, 18, 19, 21, 31)  # waypoint, loiters, land, loiter to altitude: reached or not
+# What summary.json's "rehearsal" section holds besides the plan, its wind, frame and warnings (the rest of
+# the file is a run's summary)
+REHEARSAL_KEYS = ("items", "items_reached", "waypoints", "position_items_not_reached", "landing",
+                  "max_crosstrack_m", "max_bank_deg", "area_swept_km2", "home", "home_local_m", "mavlink",
+                  "reserve_margin", "probability_of_finding")
 
 
 def load_items(plan_path: Path):
@@ -87,13 +99,15 @@ def default_scenario() -> Scenario:
 def rehearse(plan_path, scenario: Scenario | None = None, out_dir=None, *, wind: tuple[float, float] | None = None,
              turbulence: str | None = None, targets: bool = True, map_png: bool = True, instance=None,
              drift_result=None) -> dict:
-    """Fly the plan; return the report (also summary.json, track.csv and the exports into out_dir if given).
+    """Fly the plan through the run loop; return the report (and write the run folder into out_dir if given:
+    it must be new, empty or one cosim wrote, see cosim.outdir). The report's "run" is the RunResult.
 
-    `scenario` (default: the demo's) gives the aircraft and, for plans inside its area, the forcing and the
-    targets (`targets=False`: none). `wind` (speed m/s, from deg) replaces the forcing's wind with a constant
-    one. `instance` / `drift_result` reuse an already drifted scenario instance (tests, campaigns)."""
-    from cosim import planfile
-    from cosim.geo import LocalFrame
+    `scenario` (default: the demo's) gives the aircraft, its detection model and, for plans inside its area,
+    the forcing and the targets (`targets=False`: none). `wind` (speed m/s, from deg) replaces the forcing's
+    wind with a constant one. `instance` / `drift_result` reuse an already drifted scenario instance (tests,
+    campaigns)."""
+    from cosim import drift as _drift
+    from cosim import loop, planfile
     from cosim.mission import POSITION_COMMANDS, hold_altitudes, items_to_waypoints, item_alt_rel_m
 
     wall0 = time.perf_counter()
@@ -112,28 +126,23 @@ def rehearse(plan_path, scenario: Scenario | None = None, out_dir=None, *, wind:
         warnings.append("the plan has no home: its first position item is home, at 0 m AMSL")
     home_alt = float(home[2])
 
-    # Inside the scenario's area: its frame, forcing and targets; elsewhere: the plan's own frame, calm air
-    # or the given wind, and no targets.
+    # Inside the scenario's area: its frame, forcing and targets; elsewhere: the plan's own frame (the
+    # scenario's takeoff moved to the plan's home), calm air or the given wind, and no targets.
     reach_m = max(great_circle_m(sc.takeoff.lat_deg, sc.takeoff.lon_deg, la, lo) for la, lo in positions + [home[:2]])
     inside = reach_m <= sc.search.grid_size_m / 2
     with_targets = targets and inside
     if with_targets:
-        from cosim import drift as _drift
-
         instance = instance or _drift.make_instance(sc)
         result = drift_result or _drift.drift(instance)
-        frame = instance.frame
-        seed = instance.seed
+        base = instance.scenario
     else:
-        instance = result = None
-        frame = (LocalFrame(sc.takeoff.lat_deg, sc.takeoff.lon_deg) if inside
-                 else LocalFrame(float(home[0]), float(home[1])))
-        seed = sc.seed
+        base = sc if inside else sc.with_overrides(takeoff={"lat_deg": float(home[0]), "lon_deg": float(home[1])})
+        instance, result = _drift.Instance(base, base.seed, ()), _no_drift()
     lats, lons = [la for la, _ in positions] + [home[0]], [lo for _, lo in positions] + [home[1]]
-    fsc, wind_report = _flight_forcing(sc, inside, wind, turbulence, reach_m,
+    fsc, wind_report = _flight_forcing(base, inside, wind, turbulence, reach_m,
                                        (min(lats), max(lats), min(lons), max(lons)))
+    frame = instance.frame
     home_e, home_n = (float(v) for v in frame.to_local(float(home[0]), float(home[1])))
-    home_local = (home_e, home_n)
 
     # The altitude the aircraft flies at before the first item: the takeoff's, else the first item's, else
     # the scenario's search altitude; null altitudes hold what was flown before them.
@@ -144,24 +153,110 @@ def rehearse(plan_path, scenario: Scenario | None = None, out_dir=None, *, wind:
                  else first_alt if first_alt is not None and first_alt > 0 else sc.uav.altitude_m)
     items, held = hold_altitudes(items, start_alt, home_alt)
     warnings += held
-    nav = items_to_waypoints(items, frame, home=home_local, home_alt_amsl_m=home_alt,
+    nav = items_to_waypoints(items, frame, home=(home_e, home_n), home_alt_amsl_m=home_alt,
                              airspeed_mps=sc.uav.airspeed_mps)
     warnings += [w for w in nav.warnings if not any("terrain" in x for x in warnings) or "terrain" not in w]
-    report = _fly(plan_path, sc, fsc, frame, seed, instance, result, items, pd, nav, home_local, home_alt,
-                  start_alt, out_dir, map_png, wall0)
-    report["warnings"] = warnings
-    report["wind"] = wind_report
-    report["frame"] = {"centre_lat_deg": round(frame.lat0_deg, 7), "centre_lon_deg": round(frame.lon0_deg, 7),
-                       "centred_on": "scenario takeoff" if inside else "plan home",
-                       "plan_reach_from_scenario_km": round(reach_m / 1e3, 1)}
-    report["targets"] = (instance.n_targets if with_targets else 0)
+    # Launched from home when the plan takes off; otherwise in the air over home, heading for the first leg.
+    heading_deg = 0.0
+    if nav.waypoints:
+        w0 = nav.waypoints[0]
+        if math.hypot(w0.east_m - home_e, w0.north_m - home_n) > 1.0:
+            heading_deg = math.degrees(math.atan2(w0.east_m - home_e, w0.north_m - home_n)) % 360.0
+    mission = loop.FileMission(items, (home_e, home_n), home_alt, list(pd.fence), list(pd.rally),
+                               start="takeoff" if nav.takeoff_alt_m is not None else "air", altitude_m=start_alt,
+                               heading_deg=heading_deg, ends_with_rtl=nav.ends_with_rtl)
+    watch = _Watch()
+    hidden = _HiddenTruth(result) if instance.n_targets else result  # the plan's worth, not one draw's luck
+    run = loop.run(fsc, flight="jsbsim", instance=instance, drift_result=hidden, mission=mission, watch=watch)
+    run = dataclasses.replace(run, drift=result)  # the outputs draw the real drift (the truth was never seen)
+    report = _report(plan_path, run, pd, nav, items, watch, frame, (home_e, home_n), home_alt)
+    run.rehearsal = {
+        "plan": Path(plan_path).name, "warnings": warnings, "wind": wind_report,
+        "frame": {"centre_lat_deg": round(frame.lat0_deg, 7), "centre_lon_deg": round(frame.lon0_deg, 7),
+                  "centred_on": "scenario takeoff" if inside else "plan home",
+                  "plan_reach_from_scenario_km": round(reach_m / 1e3, 1)},
+        **{k: report[k] for k in REHEARSAL_KEYS},
+    }
     if not with_targets:
-        report["targets_note"] = ("no targets: the plan is outside the scenario's area" if targets and not inside
-                                  else "no targets asked for")
-    report["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+        run.rehearsal["targets_note"] = ("no targets: the plan is outside the scenario's area"
+                                         if targets and not inside else "no targets asked for")
+    report.update(run.rehearsal, plan=str(plan_path), targets=instance.n_targets)
     if out_dir is not None:
-        (Path(out_dir) / "summary.json").write_text(json.dumps(report, indent=2) + "\n")
+        from cosim.report import write_run
+
+        write_run(run, Path(out_dir), with_map=map_png, kind="rehearse")
+    report["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+    report["run"] = run
     return report
+
+
+def _no_drift():
+    """The drift of a rehearsal without targets: nothing drifts (two output times, no particles)."""
+    from cosim.drift import DriftResult
+
+    return DriftResult(np.array([0.0, 1.0]), [], [], [], [], cached=True)
+
+
+class _Watch:
+    """What a rehearsal measures frame by frame (loop.run's `watch`): waypoints reached, the autopilot's largest
+    cross-track error, the largest bank, the footprint area swept."""
+
+    def __init__(self):
+        self.reached = 0
+        self.xtrack_m = self.bank_deg = self.area_m2 = 0.0
+
+    def __call__(self, f, model) -> None:
+        self.reached += f.reached
+        self.xtrack_m = max(self.xtrack_m, abs(getattr(model.autopilot, "crosstrack_m", 0.0)))
+        self.bank_deg = max(self.bank_deg, abs(math.degrees(f.roll_rad)))
+        self.area_m2 += float(getattr(f.footprint, "area_m2", 0.0))
+
+
+def _report(plan_path, run, pd, nav, items, watch, frame, home_local, home_alt) -> dict:
+    """The rehearsal's outcome from its run: the landing checked against the land item's acceptance radius
+    (a failed landing fails the run), items reached, energy and reserve, and the belief's probability."""
+    from cosim.autopilot.navigator import WP_RADIUS_M
+    from cosim.belief import probability_found
+
+    log = run.mission_log
+    tr = run.track
+    end_e, end_n, end_alt = (float(tr[c][-1]) for c in ("east_m", "north_m", "alt_m"))
+    reached_seqs = sorted({s for (_, _, s) in log.reached})
+    landing = None
+    if nav.land and run.failure is None:
+        land = nav.waypoints[-1]
+        dist = math.hypot(end_e - land.east_m, end_n - land.north_m)
+        height = end_alt - (land.alt_m or 0.0)
+        ok = nav.land_seq in reached_seqs and dist <= WP_RADIUS_M and height <= LAND_HEIGHT_MAX_M
+        landing = {"item": nav.land_seq + pd.seq_offset, "distance_m": round(dist, 1), "height_m": round(height, 1),
+                   "acceptance_radius_m": WP_RADIUS_M, "landed": ok}
+        if ok:
+            run.end_reason = "landed"
+        else:
+            run.failure = (f"landing: the flight ended {dist:.0f} m from the land point at {height:.0f} m "
+                           f"(allowed: within {WP_RADIUS_M:.0f} m, below {LAND_HEIGHT_MAX_M:.0f} m)")
+            run.status, run.end_reason = "failed", f"failure: {run.failure}"
+    pof = [round(probability_found(w), 6) for w in (run.weights or [])]
+    cap, left = run.energy_start_wh, run.energy_left_wh
+    home_lat, home_lon = (float(v) for v in frame.to_latlon(*home_local))
+    return {
+        "plan": str(plan_path), "scenario": run.scenario.name, "seed": run.instance.seed, "status": run.status,
+        "failure": run.failure, "end_reason": run.end_reason, "duration_s": round(run.sim_time_s, 2),
+        "energy_used_wh": run.energy_used_wh, "energy_left_wh": left,
+        "reserve_margin": round(left / cap, 4) if cap and left is not None else None,
+        "items": len(items), "items_reached": watch.reached, "waypoints": len(nav.waypoints),
+        "position_items_not_reached": [it.seq + pd.seq_offset for it in items  # (a takeoff is not "reached")
+                                       if it.command in REACHED_COMMANDS and it.seq not in reached_seqs],
+        "landing": landing,
+        "max_crosstrack_m": round(watch.xtrack_m, 2), "max_bank_deg": round(watch.bank_deg, 2),
+        "area_swept_km2": round(watch.area_m2 / 1e6, 4),
+        "home": {"lat_deg": round(home_lat, 7), "lon_deg": round(home_lon, 7), "alt_amsl_m": home_alt},
+        "home_local_m": [round(home_local[0], 2), round(home_local[1], 2)],
+        "mavlink": {"uploads": len(log.uploads),
+                    "transfer_wall_s": round(sum(t.wall_s for t in log.transfers), 3)},
+        "probability_of_finding": round(float(np.mean(pof)), 6) if pof else None,
+        "probability_of_finding_per_target": pof,
+    }
 
 
 def _flight_forcing(sc: Scenario, inside: bool, wind, turbulence, reach_m: float, bbox):
@@ -191,180 +286,15 @@ def _flight_forcing(sc: Scenario, inside: bool, wind, turbulence, reach_m: float
     return fsc, {"source": f"calm air ({why}; give --wind to fly in wind)", "speed_mps": 0.0, "turbulence": turb}
 
 
-def _fly(plan_path, sc, fsc, frame, seed, instance, result, items, pd, nav, home_local, home_alt, start_alt,
-         out_dir, map_png, wall0) -> dict:
-    from cosim import drift as _drift
-    from cosim import forcing as _forcing
-    from cosim.autopilot.navigator import WP_RADIUS_M
-    from cosim.belief import Belief
-    from cosim.flight.jsbsim import JSBSimFlight
-    from cosim.mavlink.layer import MavlinkMissionLayer
-    from cosim.sensor import BeliefCoverage, Camera, coverage_footprint_fn
-
-    home_e, home_n = home_local
-    fov = sc.uav.camera_fov_deg
-    footprint = coverage_footprint_fn(Camera(fov, fov, mounting=sc.uav.camera_mount))
-    # Launched from home when the plan takes off; otherwise in the air over home, heading for the first leg.
-    takeoff = nav.takeoff_alt_m is not None
-    heading_deg = 0.0
-    if nav.waypoints:
-        w0 = nav.waypoints[0]
-        if math.hypot(w0.east_m - home_e, w0.north_m - home_n) > 1.0:
-            heading_deg = math.degrees(math.atan2(w0.east_m - home_e, w0.north_m - home_n)) % 360.0
-    cruise_mps = sc.uav.airspeed_mps
-    model = JSBSimFlight(frame=frame, start_time=sc.start_time, forcing=_forcing.build(fsc),
-                         airspeed_mps=cruise_mps, altitude_m=start_alt, endurance_s=sc.uav.endurance_s,
-                         footprint_fn=footprint, rng=_drift.stream(seed, "turbulence"),
-                         turbulence=fsc.forcing.turbulence, area_half_size_m=None, frame_hz=sc.search.frame_hz,
-                         start="takeoff" if takeoff else "air", start_east_m=home_e, start_north_m=home_n,
-                         start_heading_deg=heading_deg, home=home_local, estimator=sc.uav.estimator,
-                         bank_max_deg=sc.uav.bank_max_deg)
-    model.autopilot.navigator.alt_m_fn = lambda: getattr(model, "estimate", model._state).alt_m
-    e0 = model.energy_left_wh
-    limit_s = 1.5 * 3600.0 * e0 / max(model.cruise_power_w, 1.0)  # a guard: the reserve ends flights long before
-    layer = MavlinkMissionLayer(model, frame, home_local, altitude_m=start_alt, airspeed_mps=cruise_mps,
-                                home_alt_amsl_m=home_alt, start_time=sc.start_time, takeoff=False)
-    n_targets = instance.n_targets if instance is not None else 0
-    belief = Belief([sc.targets.particles] * n_targets) if n_targets else None
-    pof_t_s = [0.0] * n_targets  # when the last weight was removed: the time the plan took to reach its POS
-    coverage = BeliefCoverage(result) if n_targets else None
-    pod = sc.search.detection.pod
-
-    def sense(fr) -> None:
-        for k in range(n_targets):
-            inside, seen = coverage.covered(k, fr.footprint, fr.t_s)
-            if seen:
-                belief.observe(k, inside, pod)
-                pof_t_s[k] = fr.t_s
-
-    rows, footprints, xtrack, bank, area, reached = [], [], 0.0, 0.0, 0.0, 0
-    failure = None
-    try:
-        layer.upload_items(items, pd.fence, pd.rally)
-        f = layer.frame()
-        sense(f)
-        while True:
-            nxt = layer.step()
-            if nxt is None:
-                if nav.ends_with_rtl and not model.exhausted and model.mode != "RTL":
-                    layer.request_rtl("rehearsal", "mission RTL")  # the mission's own RTL item: fly home, end there
-                    continue
-                break
-            f = nxt
-            reached += f.reached
-            xtrack = max(xtrack, abs(getattr(model.autopilot, "crosstrack_m", 0.0)))
-            bank = max(bank, abs(math.degrees(f.roll_rad)))
-            area += float(getattr(f.footprint, "area_m2", 0.0))
-            footprints.append((f.t_s, f.footprint.corners()))
-            sense(f)
-            rows.append((f.t_s, f.east_m, f.north_m, f.alt_m, f.heading_rad, f.roll_rad, f.pitch_rad,
-                         f.airspeed_mps, f.groundspeed_mps, f.energy_left_wh, f.mode))
-            if f.energy_left_wh is not None and f.energy_left_wh <= 0.0:
-                failure = f"battery exhausted at {f.t_s / 60:.1f} min"
-                break
-            if f.t_s > limit_s:
-                failure = f"still flying at 1.5 x the battery's endurance at cruise ({f.t_s / 60:.0f} min)"
-                break
-    finally:
-        layer.close()
-    e_left = model.energy_left_wh
-    cap = model.battery.energy_wh
-    if failure is None and model.exhausted and getattr(model, "failure", None):
-        failure = model.failure
-    reached_seqs = sorted({s for (_, _, s) in layer.log.reached})
-    landing = None
-    if nav.land and failure is None:
-        land = nav.waypoints[-1]
-        dist = math.hypot(f.east_m - land.east_m, f.north_m - land.north_m)
-        height = f.alt_m - (land.alt_m or 0.0)
-        ok = nav.land_seq in reached_seqs and dist <= WP_RADIUS_M and height <= LAND_HEIGHT_MAX_M
-        landing = {"item": nav.land_seq + pd.seq_offset, "distance_m": round(dist, 1), "height_m": round(height, 1),
-                   "acceptance_radius_m": WP_RADIUS_M, "landed": ok}
-        if not ok:
-            failure = (f"landing: the flight ended {dist:.0f} m from the land point at {height:.0f} m (allowed: "
-                       f"within {WP_RADIUS_M:.0f} m, below {LAND_HEIGHT_MAX_M:.0f} m)")
-    if failure is not None:
-        end_reason = f"failure: {failure}"
-    elif landing is not None:
-        end_reason = "landed"
-    elif model.exhausted:
-        end_reason = model.end_reason
-    elif nav.ends_with_rtl:
-        end_reason = "returned home"
-    else:
-        end_reason = "mission complete: circling the last waypoint"
-    pof = [round(belief.pos(k), 6) for k in range(n_targets)]
-    position_seqs = [it.seq for it in items if it.command in (16, 17, 18, 19, 21, 31)]
-    report = {
-        "plan": str(plan_path), "scenario": sc.name, "status": "failed" if failure else "ok",
-        "failure": failure, "end_reason": end_reason, "duration_s": round(f.t_s, 2),
-        "energy_used_wh": round(e0 - e_left, 3), "energy_left_wh": round(e_left, 3),
-        "reserve_margin": round(e_left / cap, 4) if cap else None,
-        "items": len(items), "items_reached": reached, "waypoints": len(nav.waypoints),
-        "position_items_not_reached": [s + pd.seq_offset for s in position_seqs if s not in reached_seqs],
-        "landing": landing,
-        "max_crosstrack_m": round(xtrack, 2), "max_bank_deg": round(bank, 2),
-        "area_swept_km2": round(area / 1e6, 4),
-        "home": {"lat_deg": round(frame.to_latlon(*home_local)[0], 7),
-                 "lon_deg": round(frame.to_latlon(*home_local)[1], 7), "alt_amsl_m": home_alt},
-        "home_local_m": [round(home_e, 2), round(home_n, 2)],
-        "mavlink": {"uploads": len(layer.log.uploads), "transfer_wall_s": round(layer.transfer_wall_s, 3)},
-        "probability_of_finding": round(float(np.mean(pof)), 6) if pof else None,
-        "probability_of_finding_per_target": pof,
-        "probability_reached_at_s": [round(t, 2) for t in pof_t_s],
-    }
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        _write_track(out / "track.csv", rows, frame, home_alt)
-        like = _run_like(sc, instance, result, rows, footprints, end_reason, belief, f.t_s, frame, seed)
-        from cosim.export import write_exports
-
-        write_exports(like, out, layer.log)
-        if map_png and n_targets:
-            from cosim.report.maps import plot_run
-
-            plot_run(like, out / "map.png")
-    return report
-
-
-def _write_track(path: Path, rows, frame, home_alt_m: float) -> None:
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t_s", "lat_deg", "lon_deg", "east_m", "north_m", "alt_m", "alt_amsl_m", "roll_deg",
-                    "airspeed_mps", "groundspeed_mps", "energy_left_wh", "mode"])
-        if not rows:
-            return
-        lat, lon = frame.to_latlon(np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
-        for r, la, lo in zip(rows, np.atleast_1d(lat), np.atleast_1d(lon)):
-            w.writerow([f"{r[0]:.2f}", f"{la:.7f}", f"{lo:.7f}", f"{r[1]:.2f}", f"{r[2]:.2f}", f"{r[3]:.2f}",
-                        f"{r[3] + home_alt_m:.2f}", f"{math.degrees(r[5]):.2f}", f"{r[7]:.3f}", f"{r[8]:.3f}",
-                        f"{r[9]:.3f}", r[10]])
-
-
-def _run_like(sc, instance, result, rows, footprints, end_reason, belief, t_end_s, frame, seed):
-    """What the exports and the map read of a RunResult, for a rehearsal (no finds: the truth stays hidden)."""
-    cols = ("t_s", "east_m", "north_m", "alt_m", "heading_rad", "roll_rad", "pitch_rad", "airspeed_mps",
-            "groundspeed_mps", "energy_left_wh")
-    arr = np.array([r[:10] for r in rows], dtype=float).reshape(-1, 10)
-    track = dict(zip(cols, arr.T))
-    track["mode"] = [r[10] for r in rows]
-    n = belief.n_targets if belief is not None else 0
-    pos = 1.0 - float(np.mean([belief.mass(k) for k in range(n)])) if n else 0.0
-    metrics = SimpleNamespace(n_found=0, targets=n, belief_pos=pos, search_bound=float("nan"))
-    inst = instance if instance is not None else SimpleNamespace(frame=frame, seed=seed, n_targets=0)
-    return SimpleNamespace(scenario=sc, instance=inst, drift=result, planner="rehearsal", flight="jsbsim",
-                           track=track, finds=[], footprints=footprints,
-                           weights=belief.weights if belief is not None else None,
-                           sim_time_s=t_end_s, end_reason=end_reason, metrics=metrics)
-
-
 def summary_lines(report: dict, out: Path | None = None) -> list[str]:
-    """The report as a few readable lines for the terminal."""
+    """The report as a few readable lines for the terminal: what was flown, where and in which wind, how it
+    ended, energy, the probability of finding, warnings, and where the results are."""
     r = report
-    lines = [f"{r['plan']}: {r['status'].upper()}: {r['end_reason']} after {r['duration_s'] / 60:.1f} min"]
+    state = "OK" if r["status"] == "ok" else "FAILED"
+    lines = [f"rehearsal of {r['plan']} (aircraft of scenario {r['scenario']}, seed {r['seed']}): {state}: "
+             f"{r['end_reason']} after {r['duration_s'] / 60:.1f} min"]
     nr = r["position_items_not_reached"]
-    lines.append(f"  items: {r['items']} (numbered as in the file), waypoints reached {r['items_reached']}"
+    lines.append(f"  flown: {r['items']} items (numbered as in the file), {r['items_reached']} waypoints reached"
                  + (f"; not reached: items {', '.join(map(str, nr))}" if nr else "; every position item reached"))
     if r.get("landing"):
         ld = r["landing"]
@@ -372,22 +302,27 @@ def summary_lines(report: dict, out: Path | None = None) -> list[str]:
                      f"{ld['height_m']:.0f} m ({'within' if ld['landed'] else 'outside'} "
                      f"{ld['acceptance_radius_m']:.0f} m)")
     w = r["wind"]
-    lines.append(f"  wind: {w['source']}" + (f", {w['speed_mps']:.1f} m/s from {w['from_deg']:.0f} deg"
-                                            if "from_deg" in w else "") + f", turbulence {w['turbulence']}")
+    lines.append(f"  wind flown in: {w['source']}" + (f", {w['speed_mps']:.1f} m/s from {w['from_deg']:.0f} deg"
+                                                     if "from_deg" in w else "") + f", turbulence {w['turbulence']}")
     h = r["home"]
     lines.append(f"  home {h['lat_deg']:.5f}, {h['lon_deg']:.5f} at {h['alt_amsl_m']:.0f} m AMSL; frame centred "
                  f"on the {r['frame']['centred_on']}")
-    reserve = "" if r["reserve_margin"] is None else f" (reserve {100 * r['reserve_margin']:.0f} %)"
-    lines.append(f"  energy used {r['energy_used_wh']:.0f} Wh, left {r['energy_left_wh']:.0f} Wh{reserve}; "
-                 f"max cross-track {r['max_crosstrack_m']:.0f} m, max bank {r['max_bank_deg']:.0f} deg, swept "
-                 f"{r['area_swept_km2']:.2f} km2")
+    reserve = "" if r["reserve_margin"] is None else f" ({100 * r['reserve_margin']:.0f} % of the battery)"
+    if r["energy_used_wh"] is not None:
+        lines.append(f"  energy used {r['energy_used_wh']:.0f} Wh, left {r['energy_left_wh']:.0f} Wh{reserve}")
+    lines.append(f"  largest cross-track error {r['max_crosstrack_m']:.0f} m, largest bank {r['max_bank_deg']:.0f} "
+                 f"deg, camera swept {r['area_swept_km2']:.2f} km2")
     if r["probability_of_finding"] is not None:
-        lines.append(f"  probability of finding the {r['targets']} target(s): {r['probability_of_finding']:.3f}")
+        lines.append(f"  probability of finding the {r['targets']} target(s) (belief POS): "
+                     f"{r['probability_of_finding']:.3f}")
     else:
         lines.append(f"  {r.get('targets_note', 'no targets')}")
+    if r["failure"]:
+        lines.append(f"  rehearsal FAILED: {r['failure']}")
     for warning in r["warnings"]:
         lines.append(f"  warning: {warning}")
-    lines.append(f"  wall time {r['wall_time_s']:.1f} s" + (f"; results in {out}/" if out is not None else ""))
+    lines.append(f"  wall time {r['wall_time_s']:.1f} s" + (f"; results in {out}/, open {Path(out) / 'report.html'}"
+                                                            if out is not None else ""))
     return lines
 
 

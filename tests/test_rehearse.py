@@ -15,7 +15,7 @@ from conftest import make_scenario
 from cosim import drift as _drift
 from cosim.export.plan import write_plan
 from cosim.mission import DO_CHANGE_SPEED, FRAME_MISSION, Item, waypoints_to_items
-from cosim.rehearse import rehearse
+from cosim.rehearse import great_circle_m, rehearse
 from cosim.scenario import ScenarioError
 from planners.base import Waypoint
 
@@ -66,9 +66,13 @@ def test_rehearse_reports_the_probability_of_finding_that_grows_with_the_search(
     assert short["probability_of_finding_per_target"][0] == short["probability_of_finding"]
     assert short["items_reached"] == 4 and short["energy_used_wh"] > 0 and short["area_swept_km2"] > 0
     out = tmp_path / "short"
-    assert json.loads((out / "summary.json").read_text())["duration_s"] == short["duration_s"]
+    # the folder is a run's: its summary (with the rehearsal's section), report.html, map, KML, exports
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sim_time_s"] == pytest.approx(short["duration_s"], abs=0.01) and summary["planner"] == "rehearsal"
+    assert summary["belief_pos"] == pytest.approx(short["probability_of_finding"], abs=1e-6)
+    assert summary["rehearsal"]["plan"] == "short.plan" and summary["rehearsal"]["items_reached"] == 4
     for name in ("track.csv", "track.geojson", "footprints.geojson", "flown.plan", "mission.plan",
-                 "flight.tlog", "map.png"):
+                 "flight.tlog", "map.png", "report.html", "run.kml", "probability.nc"):
         assert (out / name).exists(), name
     flown = json.loads((out / "flown.plan").read_text())["mission"]["items"]
     assert [it["command"] for it in flown if it["command"] == 16] == [16] * 4
@@ -171,6 +175,46 @@ def test_a_plan_from_anywhere_flies_every_item_and_lands_within_the_acceptance_r
         assert rep["end_reason"] == "mission RTL: returned home"
         end = rows[-1]
         assert math.hypot(float(end["east_m"]), float(end["north_m"])) < 150.0
+
+
+RUN_TRACK_COLUMNS = ["t_s", "utc", "lat_deg", "lon_deg", "alt_m", "alt_amsl_m", "east_m", "north_m", "roll_deg",
+                     "pitch_deg", "yaw_deg", "airspeed_mps", "groundspeed_mps", "energy_left_wh", "mode"]
+
+
+def test_a_rehearsal_writes_a_runs_track_whose_lat_lon_pass_over_the_plans_positions(flown):
+    from cosim import planfile
+    from cosim.mission import POSITION_COMMANDS
+
+    for name in ("qgc/mendoza_relative_null_alt.plan", "wpl/canberra_mission_planner.waypoints"):
+        rep, rows, d = flown[name]
+        with open(d / "track.csv") as fh:
+            assert next(csv.reader(fh)) == RUN_TRACK_COLUMNS  # the run's writer (cosim.report.write_track_csv)
+        lat = np.array([float(r["lat_deg"]) for r in rows])
+        lon = np.array([float(r["lon_deg"]) for r in rows])
+        pd = planfile.load(PLANS / name)
+        targets = [(it.x / 1e7, it.y / 1e7) for it in pd.items if it.command in POSITION_COMMANDS and (it.x or it.y)]
+        assert len(targets) >= 3
+        for la, lo in targets:  # the aircraft came within the acceptance radius (loiters: their radius) of each
+            d_m = [great_circle_m(la, lo, a, o) for a, o in zip(lat[::2], lon[::2])]
+            assert min(d_m) < WP_RADIUS_M + 110.0, (name, la, lo, min(d_m))
+        # the track starts over the plan's home, in the file's coordinates
+        home = pd.home
+        assert great_circle_m(home[0], home[1], lat[0], lon[0]) < 5.0
+
+
+def test_a_rehearsals_report_html_names_the_plan_and_what_it_flew(flown):
+    import re
+
+    rep, _, d = flown["qgc/utah_fw_landing_pattern.plan"]
+    html = (d / "report.html").read_text()
+    title = re.search(r"<title>(.*?)</title>", html).group(1)
+    assert title.startswith("Rehearsal of utah_fw_landing_pattern.plan")
+    assert 'id="m-plan">utah_fw_landing_pattern.plan<' in html
+    assert re.search(r'id="m-wind">calm air \(the plan is \d+ km from', html)
+    assert f'id="m-items_reached">{rep["items_reached"]}<' in html
+    assert "Rehearsal ok: flown to the end" in html and "landed" in html
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["rehearsal"]["landing"]["landed"] and summary["status"] == "ok"
 
 
 def _swept_turns(rows, centre, radius_m, since_s=0.0, until_s=math.inf):

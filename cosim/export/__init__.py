@@ -24,7 +24,7 @@ def write_exports(result, out_dir: Path, mission_log=None) -> list[Path]:
     out_dir = Path(out_dir)
     log = mission_log
     written = write_geojson(result, out_dir)
-    if getattr(result, "drift", None) is not None:  # the belief over time needs the run's drift
+    if getattr(getattr(result, "drift", None), "n_targets", 0):  # the belief over time needs drifted targets
         written.append(write_probability_nc(result, out_dir / "probability.nc"))
     written.append(write_kml(result, out_dir / "run.kml", log))
     if log is None:

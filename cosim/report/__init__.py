@@ -52,16 +52,22 @@ def object_type_name(number) -> str | None:
 
 
 def write_track_csv(result, path: Path) -> None:
+    """One row per frame; alt_m is above home, alt_amsl_m adds home's AMSL altitude (the vehicle's home as
+    the MAVLink layer reported it, else the scenario takeoff's)."""
     tr = result.track
     lat, lon = result.instance.frame.to_latlon(tr["east_m"], tr["north_m"])
+    lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
     clock = utc_iso(result.scenario.start_time, tr["t_s"])
+    log = getattr(result, "mission_log", None)
+    home_amsl_m = float(log.home_alt_amsl_m if log is not None else result.scenario.takeoff.alt_m)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s", "utc", "lat_deg", "lon_deg", "alt_m", "east_m", "north_m", "roll_deg", "pitch_deg", "yaw_deg",
-                    "airspeed_mps", "groundspeed_mps", "energy_left_wh", "mode"])
+        w.writerow(["t_s", "utc", "lat_deg", "lon_deg", "alt_m", "alt_amsl_m", "east_m", "north_m", "roll_deg",
+                    "pitch_deg", "yaw_deg", "airspeed_mps", "groundspeed_mps", "energy_left_wh", "mode"])
         for r in range(len(tr["t_s"])):
             energy = tr["energy_left_wh"][r]
             w.writerow([f"{tr['t_s'][r]:.3f}", clock[r], f"{lat[r]:.7f}", f"{lon[r]:.7f}", f"{tr['alt_m'][r]:.2f}",
+                        f"{tr['alt_m'][r] + home_amsl_m:.2f}",
                         f"{tr['east_m'][r]:.2f}", f"{tr['north_m'][r]:.2f}", f"{math.degrees(tr['roll_rad'][r]):.2f}",
                         f"{math.degrees(tr['pitch_rad'][r]):.2f}", f"{math.degrees(tr['heading_rad'][r]) % 360:.1f}",
                         f"{tr['airspeed_mps'][r]:.3f}", f"{tr['groundspeed_mps'][r]:.3f}",
@@ -96,14 +102,15 @@ def write_footprints_csv(result, path: Path) -> None:
             w.writerow([f"{t_s:.3f}", len(lat), " ".join(f"{a:.7f},{o:.7f}" for a, o in zip(lat, lon))])
 
 
-def write_run(result, out_dir: Path, with_map: bool = True) -> Path:
-    """Write the run folder. Files go to a temporary sibling first and replace `out_dir` only when all
-    are written, so a failure leaves the earlier folder (if any) untouched and no half-written one."""
+def write_run(result, out_dir: Path, with_map: bool = True, kind: str = "run") -> Path:
+    """Write the run folder (a rehearsal's too: `kind` "rehearse", the marker's). Files go to a temporary
+    sibling first and replace `out_dir` only when all are written, so a failure leaves the earlier folder (if
+    any) untouched and no half-written one."""
     from cosim import outdir
 
     out_dir = Path(out_dir)
     # Refused (OutDirError) unless new, empty or a folder cosim wrote; the temporary folder goes on errors/signals.
-    with outdir.staging(out_dir, "run") as tmp:
+    with outdir.staging(out_dir, kind) as tmp:
         summary = result.summary()
         summary["settings"]["object_type_name"] = object_type_name(summary["settings"]["object_type"])
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

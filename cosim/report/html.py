@@ -69,7 +69,8 @@ def write_report_html(result, path, map_png: Path | None = None) -> Path:
     data = run_data(result, s, flying)
     spans = _mode_spans(result.track) if flying else []
     page = render("run.html.j2", title=_title(s), css=Markup(CSS), plotly_js=Markup(plotly_js()),
-                  outcome=Markup(_outcome(s)), n_frames=len(data["frames"]),
+                  outcome=Markup(_outcome(s)), rehearsal_section=Markup(_rehearsal_section(s)),
+                  n_frames=len(data["frames"]),
                   takeoff_utc=utc(result.scenario.start_time, 0.0),
                   has_map_png=map_png is not None and Path(map_png).is_file(),
                   metrics_table=Markup(_metrics_table(s)), targets_table=Markup(_targets_table(result, s)),
@@ -245,7 +246,46 @@ def run_data(result, s: dict, flying: bool) -> dict:
 
 
 def _title(s: dict) -> str:
+    if s.get("rehearsal"):
+        return f"Rehearsal of {s['rehearsal']['plan']}: scenario {s['scenario']}, seed {s['seed']}, {s['flight']}"
     return f"{s['scenario']}, seed {s['seed']}: planner {s['planner']}, flight model {s['flight']}"
+
+
+def _rehearsal_section(s: dict) -> str:
+    """What a rehearsal flew (cosim.rehearse): the plan, where and in which wind, how it ended, energy, POS."""
+    r = s.get("rehearsal")
+    if not r:
+        return ""
+    w, h = r["wind"], r["home"]
+    wind = escape(str(w["source"])) + (f", {w['speed_mps']:.1f} m/s from {w['from_deg']:.0f}&deg;"
+                                       if "from_deg" in w else "") + f", turbulence {escape(str(w['turbulence']))}"
+    missed = r["position_items_not_reached"]
+    ld = r["landing"]
+    pof = r["probability_of_finding"]
+    rows = [
+        _row("plan", "plan file", escape(str(r["plan"])), num=False),
+        _row("home", "home (lat, lon, AMSL)", f"{h['lat_deg']:.6f}, {h['lon_deg']:.6f}, {h['alt_amsl_m']:.0f} m",
+             num=False),
+        _row("frame", "local frame centred on", escape(str(r["frame"]["centred_on"])), num=False),
+        _row("wind", "wind flown in", wind, num=False),
+        _row("items", "mission items (as in the file)", str(r["items"])),
+        _row("items_reached", "waypoints reached", str(r["items_reached"])),
+        _row("not_reached", "position items not reached",
+             ", ".join(map(str, missed)) if missed else "none", num=False),
+        _row("landing", "landing", "&ndash;" if ld is None else
+             f"item {ld['item']}: {ld['distance_m']:.0f} m from the land point at {ld['height_m']:.0f} m "
+             f"({'within' if ld['landed'] else 'outside'} {ld['acceptance_radius_m']:.0f} m)", num=False),
+        _row("reserve_margin", "energy left at the end", "&ndash;" if r["reserve_margin"] is None
+             else f"{100 * r['reserve_margin']:.0f}", "%"),
+        _row("max_crosstrack_m", "largest cross-track error", f"{r['max_crosstrack_m']:.0f}", "m"),
+        _row("max_bank_deg", "largest bank", f"{r['max_bank_deg']:.0f}", "deg"),
+        _row("area_swept_km2", "area swept by the camera", f"{r['area_swept_km2']:.2f}", "km2"),
+        _row("probability_of_finding", "probability the plan finds the target(s)",
+             escape(r.get("targets_note", "no targets")) if pof is None else f"{pof:.3f}", num=pof is not None),
+    ]
+    warnings = "".join(f"<li>{escape(str(x))}</li>" for x in r["warnings"])
+    return ("<h2>Rehearsal</h2>\n<table>\n" + "\n".join(rows) + "\n</table>"
+            + (f"\n<p>Warnings:</p><ul>{warnings}</ul>" if warnings else ""))
 
 
 def _has_energy(track: dict) -> bool:
@@ -258,6 +298,15 @@ def _min(t_s: float | None, digits: int = 1) -> str:
 
 
 def _outcome(s: dict) -> str:
+    r = s.get("rehearsal")
+    if r:  # a plan's flight: no finds (the truth stays hidden), its worth is the belief's probability
+        pof = r["probability_of_finding"]
+        worth = "" if pof is None else f"; probability of finding {pof:.3f}"
+        ended = f"after {s['sim_time_s'] / 60.0:.1f} min ({escape(str(s['end_reason']))})"
+        if s["status"] != "ok":
+            return (f'<p class="outcome failed" id="outcome">Rehearsal FAILED: {escape(str(s["failure"]))}; '
+                    f"{ended}{worth}.</p>")
+        return f'<p class="outcome" id="outcome">Rehearsal ok: flown to the end {ended}{worth}.</p>'
     ttf = s["time_to_first_find_s"]
     found = f"Found {s['found']} of {s['targets']} target{'s' if s['targets'] != 1 else ''}"
     first = "no find" if ttf is None else f"first find at {ttf / 60.0:.1f} min"
