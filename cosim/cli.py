@@ -66,6 +66,8 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--wind", metavar="SPEED_MPS@FROM_DEG", help="fly in this constant wind (the 10 m wind, scaled to the "
                    "flight altitude by the log law), e.g. 8@270: 8 m/s from the west")
     h.add_argument("--turbulence", choices=["off", "light", "moderate", "severe"], help="Dryden turbulence")
+    h.add_argument("--no-targets", action="store_true", help="fly the plan without the scenario's targets "
+                   "(nothing is drifted, OpenDrift is not loaded)")
     h.add_argument("--out", type=Path, help="output folder (default runs/rehearse-<plan name>/)")
     h.set_defaults(handler=cmd_rehearse)
 
@@ -331,7 +333,8 @@ def cmd_rehearse(args) -> int:
     out = args.out or Path("runs") / f"rehearse-{args.plan.stem}"
     outdir.check(out)  # before the flight: never write into (or wipe) a folder cosim did not make
     # written as a run's folder (cosim.report.write_run: staged, all at once or nothing)
-    report = _rehearse.rehearse(args.plan, sc, out, wind=wind, turbulence=args.turbulence)
+    report = _rehearse.rehearse(args.plan, sc, out, wind=wind, turbulence=args.turbulence,
+                                targets=not args.no_targets)
     print("\n".join(_rehearse.summary_lines(report, out)))
     return 0 if report["status"] == "ok" else 1  # a flight that failed (2 is bad input)
 

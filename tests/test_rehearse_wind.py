@@ -100,7 +100,9 @@ def test_a_plan_outside_the_wind_files_flies_calm_air_or_the_wind_given(tmp_path
                     f"[takeoff]\nlat_deg = {UNCOVERED[0]}\nlon_deg = {UNCOVERED[1]}\n"
                     f'[targets]\ndistance_m = 4000\nparticles = 400\n[uav]\nendurance_s = 1800.0\nestimator = "truth"\n'
                     f'[forcing]\nwind = "file"\ncurrent = "constant"\nfiles = ["{DATA / AROME}"]\n')
-    rc = cli.main(["rehearse", str(plan), "--scenario", str(toml), "--wind", "6@90", "--out", str(tmp_path / "w")])
+    # (the scenario's own targets could not drift in it: --no-targets flies the plan alone)
+    rc = cli.main(["rehearse", str(plan), "--scenario", str(toml), "--wind", "6@90", "--no-targets",
+                   "--out", str(tmp_path / "w")])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "wind flown in: command line, 6.0 m/s from 90 deg" in text and "{" not in text
