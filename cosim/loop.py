@@ -58,7 +58,7 @@ class FileMission:
     rally: list = field(default_factory=list)
     start: str = "air"  # "takeoff": launched from home; "air": over home at altitude_m, heading_deg
     altitude_m: float = 100.0  # flown before the first item
-    heading_deg: float = 0.0
+    heading_deg: float | None = 0.0  # None: the flight model's choice (a launch faces into the wind)
     ends_with_rtl: bool = False  # the file's last item returns home: RTL when the items are done
 
 

@@ -156,14 +156,16 @@ def rehearse(plan_path, scenario: Scenario | None = None, out_dir=None, *, wind:
     nav = items_to_waypoints(items, frame, home=(home_e, home_n), home_alt_amsl_m=home_alt,
                              airspeed_mps=sc.uav.airspeed_mps)
     warnings += [w for w in nav.warnings if not any("terrain" in x for x in warnings) or "terrain" not in w]
-    # Launched from home when the plan takes off; otherwise in the air over home, heading for the first leg.
-    heading_deg = 0.0
-    if nav.waypoints:
+    # Launched from home into the wind when the plan takes off (FlyingModel.launch_heading_deg); otherwise in
+    # the air over home, heading for the first leg.
+    takeoff = nav.takeoff_alt_m is not None
+    heading_deg = None if takeoff else 0.0
+    if nav.waypoints and not takeoff:
         w0 = nav.waypoints[0]
         if math.hypot(w0.east_m - home_e, w0.north_m - home_n) > 1.0:
             heading_deg = math.degrees(math.atan2(w0.east_m - home_e, w0.north_m - home_n)) % 360.0
     mission = loop.FileMission(items, (home_e, home_n), home_alt, list(pd.fence), list(pd.rally),
-                               start="takeoff" if nav.takeoff_alt_m is not None else "air", altitude_m=start_alt,
+                               start="takeoff" if takeoff else "air", altitude_m=start_alt,
                                heading_deg=heading_deg, ends_with_rtl=nav.ends_with_rtl)
     watch = _Watch()
     hidden = _HiddenTruth(result) if instance.n_targets else result  # the plan's worth, not one draw's luck
