@@ -217,6 +217,18 @@ def test_a_rehearsals_report_html_names_the_plan_and_what_it_flew(flown):
     assert summary["rehearsal"]["landing"]["landed"] and summary["status"] == "ok"
 
 
+def test_a_target_less_rehearsals_map_names_what_it_draws_and_where_the_flight_ended(flown, tmp_path):
+    from cosim.report.maps import plot_run
+
+    rep, _, _ = flown["qgc/utah_fw_landing_pattern.plan"]
+    labels = plot_run(rep["run"], tmp_path / "map.png")
+    assert (tmp_path / "map.png").stat().st_size > 10_000
+    assert not any(t.startswith(("datum", "hidden truth", "target ")) for t in labels), labels  # nothing drifted
+    ends = [t for t in labels if t.startswith("end ")]
+    assert len(ends) == 1 and ends[0].endswith(": landed"), labels  # the flight's end, marked and named
+    assert "camera footprints" in labels and any(t.startswith("UAV track") for t in labels)
+
+
 def _swept_turns(rows, centre, radius_m, since_s=0.0, until_s=math.inf):
     """Signed turns the aircraft swept around `centre` while on its circle (+ clockwise, bearing from north)."""
     b = [math.atan2(float(r["east_m"]) - centre[0], float(r["north_m"]) - centre[1]) for r in rows

@@ -85,7 +85,8 @@ def _graticule_step(span_deg: float) -> float:
     return 10.0
 
 
-def plot_run(result, path) -> None:
+def plot_run(result, path) -> list[str]:
+    """Draw the run's map to `path` (PNG); returns the legend's entries, as drawn."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
@@ -158,11 +159,12 @@ def plot_run(result, path) -> None:
         dla, dlo = result.instance.targets_latlon[k]
         ax.plot(dlo, dla, "D", c=light, mec="k", ms=8, zorder=6)
         layers.append((np.array([dlo]), np.array([dla])))
-    report_t = -float(sc.targets.lead_time_s)
-    handles.append(Line2D([], [], ls="", marker="D", c="0.6", mec="k", ms=7))
-    labels.append(f"datum: reported position ({utc(start, report_t)})")
-    handles.append(Line2D([], [], ls="--", c="k", marker="x", mew=2))
-    labels.append("hidden truth (x: at the find or the end)")
+    if dr.n_targets:  # (a rehearsal may drift nothing: then neither is drawn, nor named)
+        report_t = -float(sc.targets.lead_time_s)
+        handles.append(Line2D([], [], ls="", marker="D", c="0.6", mec="k", ms=7))
+        labels.append(f"datum: reported position ({utc(start, report_t)})")
+        handles.append(Line2D([], [], ls="--", c="k", marker="x", mew=2))
+        labels.append("hidden truth (x: at the find or the end)")
 
     if result.footprints:  # flying models: what the attitude-true camera swept
         from cosim.report import footprints_latlon
@@ -177,6 +179,11 @@ def plot_run(result, path) -> None:
     ax.plot(sc.takeoff.lon_deg, sc.takeoff.lat_deg, "^", c="k", ms=9, zorder=6)
     handles.append(Line2D([], [], ls="", marker="^", c="k", ms=8))
     labels.append(f"takeoff {utc(start, 0.0)}")
+    if len(tlon) > 1:  # where the flight ended, and how (landed, home, ditched, out of time)
+        ax.plot(tlon[-1], tlat[-1], "s", c="crimson", mec="k", ms=7, zorder=6)
+        handles.append(Line2D([], [], ls="", marker="s", c="crimson", mec="k", ms=6))
+        why = (result.end_reason or "").replace("failure: ", "failed: ")
+        labels.append(f"end {utc(start, t_end)}: {why[:80]}")
     for f in sorted(result.finds, key=lambda f: f.t_s):
         fla, flo = frame.to_latlon(f.east_m, f.north_m)
         ax.plot(flo, fla, "*", c="gold", mec="k", ms=17, zorder=7)
@@ -240,16 +247,22 @@ def plot_run(result, path) -> None:
     _north_arrow(ax)
     _scale_bar(ax, x0, x1, y0, y1, cos0)
     m = result.metrics
-    ax.set_title(f"{sc.name}, seed {result.instance.seed}, {result.planner} ({result.flight}): found "
-                 f"{m.n_found}/{m.targets}, belief POS {m.belief_pos:.2f}\n"
-                 f"takeoff {start.strftime('%Y-%m-%d %H:%M')} UTC, seed spread {sc.targets.spread_m:.0f} m; "
+    rehearsal = getattr(result, "rehearsal", None)
+    what = f"rehearsal of {rehearsal['plan']}" if rehearsal and rehearsal.get("plan") else result.planner
+    outcome = (f"found {m.n_found}/{m.targets}, belief POS {m.belief_pos:.2f}" if m.targets
+               else "no targets drifted")
+    spread = f", seed spread {sc.targets.spread_m:.0f} m" if m.targets else ""
+    ax.set_title(f"{sc.name}, seed {result.instance.seed}, {what} ({result.flight}): {outcome}\n"
+                 f"takeoff {start.strftime('%Y-%m-%d %H:%M')} UTC{spread}; "
                  "WGS84 latitude/longitude", fontsize=9.5, loc="left")
     import textwrap
 
+    named = list(labels)
     labels = [textwrap.fill(t, 50, subsequent_indent="  ") for t in labels]
     fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.675, 0.90), fontsize=7.5, frameon=False,
                borderaxespad=0.0, handlelength=1.8)
     fig.savefig(path, metadata={"Software": None})
+    return named
 
 
 def probability_removed(result, k: int) -> float:
