@@ -14,6 +14,13 @@ Two measurements per planner:
    hidden truth is never found (--find to draw one), so every planner works for the whole mission: the
    worst case for planning time.
 
+3. against a JSBSim run (`--jsbsim PLANNER`, default pos-rate; `none` to skip): one real `cosim.loop.run` of a
+   shipped scenario (`--jsbsim-scenario`, default paper-20km, instance `--jsbsim-seed`) with the JSBSim
+   aircraft and the MAVLink mission layer, the truth moved away so the search lasts until the battery's
+   reserve. It prints the run's wall seconds per simulated hour, the planner's share of them
+   (`planner_wall_s`, only plan() calls) and their ratio: the issue's budget for pos-rate is < 5 %.
+   The drift comes from the cache when it is there (else OpenDrift runs once, some 20-40 s).
+
 `--turn-radius-m` tells the planners a fixed wing's turn radius (the IAMSAR patterns then plan loops and
 skip-line orders as for a flying model; the minimal flight model still hops cells). `--option NAME.KEY=V`
 passes planner options (e.g. bnb50.time_true=true).
@@ -173,6 +180,28 @@ def mission(name, limits, clouds, mission_s, rng, find: bool) -> dict:
             "stalls": stalls, "stats": getattr(planner, "stats", None)}
 
 
+def jsbsim_share(planner: str, scenario_name: str, seed: int) -> dict:
+    """Planner wall time against the whole run's, in one JSBSim run of a shipped scenario (truth hidden)."""
+    from cosim import drift, loop, scenario
+    from cosim.campaign import _preload
+
+    _preload()
+    loop.warm_kernels()
+    sc = scenario.load(scenario_name).with_overrides(search={"flight": "jsbsim", "planner": planner})
+    inst = drift.make_instance(sc, seed)
+    cloud = drift.drift(inst)
+    for k in range(cloud.n_targets):  # never found: the planner works until the reserve sends it home
+        cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+    make_planner(planner)  # the planner's kernels loaded before the run's clock starts, as in a campaign
+    t0 = time.perf_counter()
+    res = loop.run(sc, instance=inst, drift_result=cloud)
+    wall = time.perf_counter() - t0
+    hours = res.sim_time_s / 3600.0
+    return {"targets": cloud.n_targets, "sim_h": hours, "wall_per_h": wall / hours,
+            "planner_per_h": res.planner_wall_s / hours, "plans": res.plans, "end": res.end_reason,
+            "share": res.planner_wall_s / wall}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--planners", default=DEFAULT_PLANNERS)
@@ -188,6 +217,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=20, help="per-call timing repeats")
     ap.add_argument("--find", action="store_true", help="draw a hidden truth per target that can be found")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--jsbsim", default="pos-rate", metavar="PLANNER",
+                    help="planner flown in one JSBSim run for its share of the run's wall time ('none': skip)")
+    ap.add_argument("--jsbsim-scenario", default="paper-20km")
+    ap.add_argument("--jsbsim-seed", type=int, default=0)
     args = ap.parse_args()
 
     for spec in args.option:
@@ -242,6 +275,13 @@ def main() -> None:
         per_hour = res["total_s"] / (args.mission_s / 3600.0)
         print(f"{name:<18}{transit_ms:>11.2f}{scene_ms:>12.2f}{res['calls']:>7}{res['mean_ms']:>9.2f}"
               f"{res['max_ms']:>8.2f}{res['total_s']:>10.3f}{per_hour:>9.3f}  {notes}")
+    if args.jsbsim != "none":
+        j = jsbsim_share(args.jsbsim, args.jsbsim_scenario, args.jsbsim_seed)
+        print()
+        print(f"JSBSim run, {args.jsbsim_scenario} seed {args.jsbsim_seed} ({j['targets']} target(s), truth hidden), "
+              f"{args.jsbsim}: {j['sim_h']:.2f} h simulated, {j['plans']} plans, ended: {j['end']}")
+        print(f"  run wall {j['wall_per_h']:.2f} s per simulated hour, planner {j['planner_per_h']:.3f} s per "
+              f"simulated hour: {100.0 * j['share']:.1f} % of the run's wall time (issue 13: < 5 %)")
 
 
 if __name__ == "__main__":

@@ -35,7 +35,6 @@ compiled with numba (about 50 ns per node expansion) so a 2 h mission costs well
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
@@ -43,6 +42,7 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
 from cosim import belief
+from cosim.jit import jit
 from planners import preset, register
 from planners.base import Options, Plan, TargetView, View, Waypoint
 from planners.common import (TargetCycle, cell_waypoints, fly_home, move_time_s, path_time_s,
@@ -97,6 +97,7 @@ class LocalPath:
         return self.score / self.moves if self.moves > 0 else 0.0
 
 
+@jit(nogil=True)
 def _branch_and_bound(mass, si, sj, horizon, eight, node_cap, diag_time):
     """Path of `horizon` moves from cell (si, sj) maximising the mass observed per unit of flight time.
 
@@ -244,25 +245,6 @@ def _branch_and_bound(mass, si, sj, horizon, eight, node_cap, diag_time):
     return best_path, best, expansions, capped
 
 
-_compiled = None
-
-
-def _kernel():
-    """The compiled kernel (numba, cached on disk), or the Python one if numba is missing."""
-    global _compiled
-    if _compiled is None:
-        try:
-            import numba  # noqa: F401 - only whether it is there
-        except ImportError:  # correct but about 1000 times slower
-            warnings.warn("numba not installed: the branch and bound runs in pure Python", RuntimeWarning)
-            _compiled = _branch_and_bound
-        else:
-            from cosim.jit import jit
-
-            _compiled = jit(nogil=True)(_branch_and_bound)
-    return _compiled
-
-
 def local_path(mass: np.ndarray, start: tuple[int, int], horizon: int, connectivity: int = 8,
                node_cap: int = 200_000, time_true: bool = False) -> LocalPath:
     """Best path of `horizon` moves over mass[j, i] from start (i, j); see `_branch_and_bound`.
@@ -283,7 +265,7 @@ def local_path(mass: np.ndarray, start: tuple[int, int], horizon: int, connectiv
     i0, i1 = max(0, si - horizon), min(nx, si + horizon + 1)
     j0, j1 = max(0, sj - horizon), min(ny, sj + horizon + 1)
     crop = np.ascontiguousarray(mass[j0:j1, i0:i1], dtype=np.float64)
-    flat, _rate, expansions, capped = _kernel()(crop, si - i0, sj - j0, int(horizon), connectivity == 8,
+    flat, _rate, expansions, capped = _branch_and_bound(crop, si - i0, sj - j0, int(horizon), connectivity == 8,
                                                 int(node_cap), math.sqrt(2.0) if time_true else 1.0)
     w = i1 - i0
     cells = tuple((int(c % w) + i0, int(c // w) + j0) for c in flat)

@@ -32,27 +32,33 @@ Owns the lattice, its branch and bound, target switching and the planner's state
 from __future__ import annotations
 
 import math
-import warnings
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
 
 from cosim import belief
+from cosim.jit import jit
 from planners import register
 from planners.base import Options, Plan, TargetView, View, Waypoint
 from planners.bnb import eta_square_binned
 from planners.common import fly_home, intercept, waypoint
 
 LATTICE_FRACTIONS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # heading changes per step, times D
-MAX_FLYING_TURN_RAD = 1.0  # per step: arcs of up to 57 deg keep the mid/end polyline filletable at R
+MAX_FLYING_TURN_RAD = 1.0
+COVER_EFFICIENCY = 0.8  # of a step's cells a real path sees new (overlap at turns, cells already searched)
+ALLOCATION_SPLITS = 65  # stay times tried in the allocation between targets
+EARLY_WEIGHT = 0.05  # weight of what an allocation finds in the first quarter of the time left
+MAX_CAPACITY_HALF_CELLS = 75  # the capacity window is at most 150 cells across  # per step: arcs of up to 57 deg keep the mid/end polyline filletable at R
 
 
 def step_arc(x: float, y: float, h: float, delta: float, step_m: float, grid_mode: bool, cell_m: float):
-    """One lattice step: (x, y, heading, duration in metres flown, mid x, mid y) after turning by delta.
+    """One lattice step: (x, y, heading, metres flown, mid x, mid y) after turning by delta, by plain trigonometry.
 
     Flying: an arc of length step_m turning uniformly by delta (bearing clockwise from north). Grid: the
     heading snapped to 45 deg, a move to the neighbouring cell that way (its length is cell or sqrt 2 cell).
+    The planner's kernel steps by precomputed rotations instead (`_Lattice`); this is the reference the
+    tests hold it to and what turns a chosen sequence into waypoints.
     """
     h2 = h + delta
     if grid_mode:
@@ -78,7 +84,61 @@ def _cell(mass_shape, e0, n0, cell_m, x, y):
     return -1
 
 
-def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, speed, grid_mode, horizon,
+def _step_tables(deltas: np.ndarray, step_m: float, grid_mode: bool) -> np.ndarray:
+    """Per heading change k, what a step needs without trigonometry in the search:
+
+    flying: [cos d, sin d, cos d/2, sin d/2, cos d/4, sin d/4, chord, mid chord] (the end lies a chord along
+    h + d/2, the mid point a mid chord along h + d/4, the new heading is h + d: rotations by angle addition);
+    grid: [d / 45 deg, 0, ...] (the snapped heading's index change).
+    """
+    out = np.zeros((len(deltas), 8))
+    for k, d in enumerate(deltas):
+        d = float(d)
+        if grid_mode:
+            out[k, 0] = d / (0.25 * math.pi)
+            continue
+        ad = abs(d)
+        chord = step_m if ad < 1e-9 else 2.0 * (step_m / ad) * math.sin(0.5 * ad)
+        half = 0.5 * step_m if ad < 1e-9 else 2.0 * (step_m / ad) * math.sin(0.25 * ad)
+        out[k] = (math.cos(d), math.sin(d), math.cos(0.5 * d), math.sin(0.5 * d), math.cos(0.25 * d),
+                  math.sin(0.25 * d), chord, half)
+    return out
+
+
+_GRID_DI = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)  # heading index k: bearing k * 45 deg
+_GRID_DJ = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
+
+
+@jit(nogil=True, inline="always")
+def _fast_step(tab, k, x, y, s, c, h, step_m, grid_mode, cell_m):
+    """`step_arc` from precomputed tables: (x, y, sin h, cos h, h, metres, mid x, mid y); h is only kept on the
+    grid (its index), the flying heading lives in (sin h, cos h)."""
+    if grid_mode:
+        q = int(round(h / (0.25 * math.pi) + tab[k, 0]))
+        di = _GRID_DI[q % 8]
+        dj = _GRID_DJ[q % 8]
+        length = cell_m * (1.4142135623730951 if di != 0 and dj != 0 else 1.0)
+        x2, y2 = x + di * cell_m, y + dj * cell_m
+        return x2, y2, s, c, q * 0.25 * math.pi, length, x2, y2
+    sh = s * tab[k, 2] + c * tab[k, 3]
+    ch = c * tab[k, 2] - s * tab[k, 3]
+    sq = s * tab[k, 4] + c * tab[k, 5]
+    cq = c * tab[k, 4] - s * tab[k, 5]
+    return (x + tab[k, 6] * sh, y + tab[k, 6] * ch, s * tab[k, 0] + c * tab[k, 1], c * tab[k, 0] - s * tab[k, 1],
+            h, step_m, x + tab[k, 7] * sq, y + tab[k, 7] * cq)
+
+
+@jit(nogil=True, inline="always")
+def _fast_cell(ny, nx, e0, n0, inv_cell, x, y):
+    fi = (x - e0) * inv_cell
+    fj = (y - n0) * inv_cell
+    if fi < 0.0 or fj < 0.0 or fi >= nx or fj >= ny:
+        return -1
+    return int(fj) * nx + int(fi)
+
+
+@jit(nogil=True)
+def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, speed, grid_mode, horizon,
                  node_cap, ve, vn, t_rep):
     """Depth-first branch and bound over heading sequences; see the module docstring.
 
@@ -86,8 +146,9 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, 
     now; a sample at time t is looked up at its position minus the drift (ve, vn) * (t - t_rep).
     """
     ny, nx = mass.shape
+    inv_cell = 1.0 / cell_m
     m = mass.ravel()
-    nd = len(deltas)
+    nd = tab.shape[0]
     spp = 1 if grid_mode else 2
     desc = np.sort(m)[::-1]
     S = np.zeros(horizon * spp + 1)
@@ -97,6 +158,8 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, 
     visits = np.zeros(nx * ny, np.int64)
     X = np.zeros(horizon + 1)
     Y = np.zeros(horizon + 1)
+    SH = np.zeros(horizon + 1)
+    CH = np.zeros(horizon + 1)
     H = np.zeros(horizon + 1)
     T = np.zeros(horizon + 1)
     G = np.zeros(horizon + 1)
@@ -104,24 +167,24 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, 
     nxt = np.zeros(horizon + 1, np.int64)
     cur = np.zeros(horizon, np.int64)
     best_choices = np.zeros(horizon, np.int64)
-    X[0], Y[0], H[0] = x0, y0, h0
-    c0 = _cell(mass.shape, e0, n0, cell_m, x0 - ve * (0.0 - t_rep), y0 - vn * (0.0 - t_rep))
+    X[0], Y[0], SH[0], CH[0], H[0] = x0, y0, math.sin(h0), math.cos(h0), h0
+    c0 = _fast_cell(ny, nx, e0, n0, inv_cell, x0 + ve * t_rep, y0 + vn * t_rep)
     if c0 >= 0:
         visits[c0] += 1
 
-    # Greedy rollout: the first incumbent (most new mass per step, ties to the first choice).
-    best = -1.0
+    # Greedy rollout: the first incumbent (most new mass per second of the step, ties to the first choice).
     for d in range(horizon):
         pick, pick_gain = 0, -1.0
         for k in range(nd):
-            x2, y2, h2, length, xm, ym = step_arc(X[d], Y[d], H[d], deltas[k], step_m, grid_mode, cell_m)
+            x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, k, X[d], Y[d], SH[d], CH[d], H[d], step_m,
+                                                            grid_mode, cell_m)
             t2 = T[d] + length / speed
             gain = 0.0
-            ce = _cell(mass.shape, e0, n0, cell_m, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
+            ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
             cm = -1
             if not grid_mode:
                 tm = T[d] + 0.5 * length / speed
-                cm = _cell(mass.shape, e0, n0, cell_m, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
+                cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
             if cm >= 0 and visits[cm] == 0:
                 gain += m[cm]
             if ce >= 0 and visits[ce] == 0 and ce != cm:
@@ -129,19 +192,20 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, 
             rate = gain / (length / speed)
             if rate > pick_gain:
                 pick, pick_gain = k, rate
-        x2, y2, h2, length, xm, ym = step_arc(X[d], Y[d], H[d], deltas[pick], step_m, grid_mode, cell_m)
+        x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, pick, X[d], Y[d], SH[d], CH[d], H[d], step_m,
+                                                        grid_mode, cell_m)
         T[d + 1] = T[d] + length / speed
-        X[d + 1], Y[d + 1], H[d + 1] = x2, y2, h2
+        X[d + 1], Y[d + 1], SH[d + 1], CH[d + 1], H[d + 1] = x2, y2, s2, c2, h2
         G[d + 1] = G[d]
         if not grid_mode:
             tm = T[d] + 0.5 * length / speed
-            cm = _cell(mass.shape, e0, n0, cell_m, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
+            cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
             marked[d + 1, 1] = cm
             if cm >= 0:
                 if visits[cm] == 0:
                     G[d + 1] += m[cm]
                 visits[cm] += 1
-        ce = _cell(mass.shape, e0, n0, cell_m, x2 - ve * (T[d + 1] - t_rep), y2 - vn * (T[d + 1] - t_rep))
+        ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (T[d + 1] - t_rep), y2 - vn * (T[d + 1] - t_rep))
         marked[d + 1, 0] = ce
         if ce >= 0:
             if visits[ce] == 0:
@@ -180,18 +244,19 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, 
             expansions += 1
         k = nxt[d]
         nxt[d] += 1
-        x2, y2, h2, length, xm, ym = step_arc(X[d], Y[d], H[d], deltas[k], step_m, grid_mode, cell_m)
+        x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, k, X[d], Y[d], SH[d], CH[d], H[d], step_m, grid_mode,
+                                                        cell_m)
         t2 = T[d] + length / speed
         g2 = G[d]
         if not grid_mode:
             tm = T[d] + 0.5 * length / speed
-            cm = _cell(mass.shape, e0, n0, cell_m, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
+            cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
             marked[d + 1, 1] = cm
             if cm >= 0:
                 if visits[cm] == 0:
                     g2 += m[cm]
                 visits[cm] += 1
-        ce = _cell(mass.shape, e0, n0, cell_m, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
+        ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
         marked[d + 1, 0] = ce
         if ce >= 0:
             if visits[ce] == 0:
@@ -208,32 +273,50 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, deltas, step_m, 
                     visits[marked[d + 1, s]] -= 1
                 marked[d + 1, s] = -1
             continue
-        X[d + 1], Y[d + 1], H[d + 1], T[d + 1], G[d + 1] = x2, y2, h2, t2, g2
+        X[d + 1], Y[d + 1], SH[d + 1], CH[d + 1], H[d + 1], T[d + 1], G[d + 1] = x2, y2, s2, c2, h2, t2, g2
         cur[d] = k
         d += 1
         nxt[d] = 0
     return best_choices, best, expansions, capped
 
 
-_compiled = None
+@jit(nogil=True)
+def _dilate(a, r):
+    """Maximum over the (2 r + 1)-cell square around each cell, outside the grid counting as 0 (a >= 0)."""
+    ny, nx = a.shape
+    rows = np.empty_like(a)
+    for j in range(ny):
+        for i in range(nx):
+            best = 0.0
+            for q in range(max(0, i - r), min(nx, i + r + 1)):
+                if a[j, q] > best:
+                    best = a[j, q]
+            rows[j, i] = best
+    out = np.empty_like(a)
+    for j in range(ny):
+        for i in range(nx):
+            best = 0.0
+            for q in range(max(0, j - r), min(ny, j + r + 1)):
+                if rows[q, i] > best:
+                    best = rows[q, i]
+            out[j, i] = best
+    return out
 
 
-def _kernel():
-    global _compiled
-    if _compiled is None:
-        try:
-            import numba  # noqa: F401
-        except ImportError:
-            warnings.warn("numba not installed: pos-rate's search runs in pure Python", RuntimeWarning)
-            _compiled = (step_arc, _cell, _lattice_bnb)
-        else:
-            from cosim.jit import jit
-
-            # The kernel calls the helpers by their module names: compile those first.
-            globals()["step_arc"] = jit(nogil=True)(step_arc)
-            globals()["_cell"] = jit(nogil=True)(_cell)
-            _compiled = (globals()["step_arc"], globals()["_cell"], jit(nogil=True)(_lattice_bnb))
-    return _compiled[2]
+@jit(nogil=True)
+def _reach_bounds(mass, halves, spp):
+    horizon = len(halves) - 1
+    out = np.zeros((horizon + 1, mass.size))
+    box = mass.copy()
+    acc = np.zeros(mass.size)
+    done = 0
+    for q in range(1, horizon + 1):
+        # The box of half-width w_q is the box of w_(q-1) dilated by the difference (max is associative).
+        box = _dilate(box, halves[q] - done)
+        done = halves[q]
+        acc += box.ravel()
+        out[q] = spp * acc
+    return out
 
 
 def reach_bounds(mass: np.ndarray, cell_m: float, step_m: float, speed_mps: float, grid_mode: bool, horizon: int,
@@ -245,17 +328,11 @@ def reach_bounds(mass: np.ndarray, cell_m: float, step_m: float, speed_mps: floa
     B[r] = samples per step * sum over q = 1..r of the box maximum of half-width w_q cells. Admissible; the
     kernel uses the smaller of this and the r heaviest cells of the window.
     """
-    from scipy.ndimage import maximum_filter
-
-    spp = 1 if grid_mode else 2
     drift = math.hypot(*drift_mps) * step_m / speed_mps
-    out = np.zeros((horizon + 1, mass.size))
-    acc = np.zeros(mass.shape)
+    halves = np.zeros(horizon + 1, np.int64)
     for q in range(1, horizon + 1):
-        half = (q if grid_mode else math.ceil(q * step_m / cell_m)) + math.ceil(q * drift / cell_m) + 1
-        acc = acc + maximum_filter(mass, size=2 * half + 1, mode="constant", cval=0.0)
-        out[q] = spp * acc.ravel()
-    return out
+        halves[q] = (q if grid_mode else math.ceil(q * step_m / cell_m)) + math.ceil(q * drift / cell_m) + 1
+    return _reach_bounds(np.ascontiguousarray(mass, dtype=np.float64), halves, 1 if grid_mode else 2)
 
 
 def lattice_search(mass: np.ndarray, origin_m: tuple[float, float], cell_m: float, start: tuple[float, float, float],
@@ -263,9 +340,10 @@ def lattice_search(mass: np.ndarray, origin_m: tuple[float, float], cell_m: floa
                    node_cap: int, drift_mps: tuple[float, float] = (0.0, 0.0), t_rep_s: float = 0.0):
     """Best heading sequence: (choice indices, rate in mass per second, expansions, capped)."""
     mass = np.ascontiguousarray(mass, dtype=np.float64)
-    choices, rate, expansions, capped = _kernel()(
-        mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps), float(origin_m[0]), float(origin_m[1]), float(cell_m),
-        float(start[0]), float(start[1]), float(start[2]), np.asarray(deltas, dtype=np.float64), float(step_m),
+    choices, rate, expansions, capped = _lattice_bnb(
+        mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps), float(origin_m[0]),
+        float(origin_m[1]), float(cell_m), float(start[0]), float(start[1]), float(start[2]),
+        _step_tables(np.asarray(deltas, dtype=np.float64), float(step_m), bool(grid_mode)), float(step_m),
         float(speed_mps), bool(grid_mode), int(horizon), int(node_cap), float(drift_mps[0]), float(drift_mps[1]),
         float(t_rep_s))
     return [int(c) for c in choices], float(rate), int(expansions), bool(capped)
@@ -301,7 +379,13 @@ class PosRateOptions(Options):
     node_cap: int = Field(100_000, ge=0, description="node expansions per local plan (0: the greedy rollout)")
     turn_margin: float = Field(1.15, ge=1.0, le=3.0, description="turns are planned at this multiple of the radius")
     eta: float = Field(0.75, gt=0.0, le=1.0, description="the eta-square aimed at in transit")
-    switch_factor: float = Field(1.25, ge=1.0, description="another target must promise this much more per second")
+    switching: Literal["rate", "allocation"] = Field(
+        "allocation", description="target choice: 'rate', the most probability per second over transit plus a "
+                                  "horizon; 'allocation', the best split of the time left between the targets")
+    switch_factor: float = Field(1.02, ge=1.0, description="another target must promise this much more ('rate') "
+                                                           "or this much more over the time left ('allocation')")
+    retarget_s: float = Field(60.0, ge=0.0, description="the target choice stands this long (unless a target "
+                                                        "is found); the other targets are not scored in between")
     transit_replan_s: float = Field(90.0, gt=0.0)
     intercept_iterations: int = Field(3, ge=1, le=20)
 
@@ -316,6 +400,7 @@ class PosRate:
     def __init__(self, options: PosRateOptions | None = None):
         self.options = options or PosRateOptions()
         self._target: int | None = None
+        self._decided_t_s, self._decided_ids = -math.inf, ()  # when and among which targets it chose last
         self.stats = {"plans": 0, "local": 0, "transit": 0, "reposition": 0, "switches": 0, "expansions": 0,
                       "capped": 0}
         self.last_choices: list[int] | None = None
@@ -343,16 +428,27 @@ class PosRate:
         deltas, step, dt, grid_mode = self._lattice(view)
         horizon_s = self.options.horizon_steps * dt
         several = len(view.targets) > 1
-        scored = {tv.target_id: self._promise(view, tv, horizon_s, grid_mode, several) for tv in view.targets}
+        by_rate = self.options.switching == "rate"
         alive = {tv.target_id: tv for tv in view.targets}
-        best_id = max(sorted(scored), key=lambda k: scored[k][0])
-        if self._target not in alive:
-            self._target = best_id
-        elif best_id != self._target and scored[best_id][0] > self.options.switch_factor * scored[self._target][0]:
-            self._target = best_id
-            self.stats["switches"] += 1
+        keep = (self._target in alive and tuple(sorted(alive)) == self._decided_ids
+                and view.t_s - self._decided_t_s < self.options.retarget_s)
+        if keep:  # the choice stands for retarget_s: only the current target's transit is needed
+            scored = {self._target: self._promise(view, alive[self._target], horizon_s, grid_mode, False)}
+        else:
+            scored = {tv.target_id: self._promise(view, tv, horizon_s, grid_mode, several and by_rate)
+                      for tv in view.targets}
+            if several and not by_rate:
+                values = self._allocation(view, alive, scored, dt)
+                scored = {k: (values[k],) + scored[k][1:] for k in scored}
+            best_id = max(sorted(scored), key=lambda k: scored[k][0])
+            if self._target not in alive:
+                self._target = best_id
+            elif best_id != self._target and scored[best_id][0] > self.options.switch_factor * scored[self._target][0]:
+                self._target = best_id
+                self.stats["switches"] += 1
+            self._decided_t_s, self._decided_ids = view.t_s, tuple(sorted(alive))
         target = alive[self._target]
-        _, transit_s, aim = scored[self._target]
+        _, transit_s, aim, _ = scored[self._target]
         if transit_s > horizon_s:
             self.stats["transit"] += 1
             return Plan((self._wp(view, aim, grid_mode),), replan_after_s=self.options.transit_replan_s,
@@ -386,7 +482,7 @@ class PosRate:
                 break
         transit_s = t_arrive - view.t_s
         if not score:
-            return 0.0, transit_s, aim
+            return 0.0, transit_s, aim, (e, n)
         ce, cn, half = square
         reach = half + 300.0
         nx = max(1, int(math.ceil(2 * reach / cell)))
@@ -395,7 +491,57 @@ class PosRate:
         k = self.options.horizon_steps * (1 if grid_mode else 2)
         flat = mass.ravel()
         top = float(np.partition(flat, flat.size - min(k, flat.size))[flat.size - min(k, flat.size):].sum())
-        return top / (transit_s + horizon_s), transit_s, aim
+        return top / (transit_s + horizon_s), transit_s, aim, (e, n)
+
+    def _allocation(self, view: View, alive: dict, scored: dict, dt: float) -> dict[int, float]:
+        """Value of going to each target first: the probability the best split of the time left finds.
+
+        For each target its capacity C(k), the sum of its k heaviest cells at the forecast arrival (each
+        cell a step's look; a path covers about COVER_EFFICIENCY of the cells a step could, so k = that
+        fraction of the seconds over dt). Going to a first, staying t there, then flying to b for the rest:
+        C_a(t) + C_b(T - transit_a - t - transit_ab), maximised over t and over b, T the time left. A small
+        share (EARLY_WEIGHT) of what the schedule finds by a quarter of T breaks ties towards finding sooner.
+        """
+        lim = view.limits
+        cell = lim.grid.cell_m
+        caps, centres = {}, {}
+        for k, tv in alive.items():
+            e, n = scored[k][3]
+            w = np.asarray(tv.weights)
+            ce, cn, half = eta_square_binned(e, n, w, 0.99, cell)
+            half = min(half, MAX_CAPACITY_HALF_CELLS * cell)
+            nx = max(1, int(math.ceil(2 * half / cell)))
+            mass = lim.pod * belief.probability_grid(e, n, w, ce - half, cn - half, cell, nx, nx)
+            caps[k] = np.concatenate(([0.0], np.cumsum(np.sort(mass.ravel())[::-1])))
+            centres[k] = scored[k][2]
+        t_left = view.vehicle.time_left_s
+        if lim.turn_radius_m > 0.0:  # a flying model still has to come home
+            t_left -= max(math.dist(centres[k], view.home) for k in alive) / lim.airspeed_mps
+        per_s = COVER_EFFICIENCY / dt
+
+        def found(cap, seconds):
+            idx = np.clip((np.maximum(seconds, 0.0) * per_s).astype(np.int64), 0, len(cap) - 1)
+            return cap[idx]
+
+        values = {}
+        for a in alive:
+            t_a = scored[a][1]
+            span = max(t_left - t_a, 0.0)
+            stay = np.linspace(0.0, span, ALLOCATION_SPLITS)
+            best = found(caps[a], stay[-1:])[0] * (1.0 + EARLY_WEIGHT) if len(alive) == 1 else None
+            for b in alive:
+                if b == a:
+                    continue
+                t_ab = math.dist(centres[a], centres[b]) / lim.airspeed_mps
+                total = found(caps[a], stay) + found(caps[b], span - stay - t_ab)
+                i = int(np.argmax(total))
+                early = 0.25 * t_left - t_a
+                got_early = (found(caps[a], np.array([min(early, stay[i])]))[0]
+                             + found(caps[b], np.array([early - stay[i] - t_ab]))[0])
+                v = float(total[i]) + EARLY_WEIGHT * float(got_early)
+                best = v if best is None else max(best, v)
+            values[a] = best
+        return values
 
     def _local(self, view: View, target: TargetView, deltas, step, dt, grid_mode) -> Plan:
         opts = self.options

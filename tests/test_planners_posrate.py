@@ -128,3 +128,25 @@ def test_transit_aims_where_the_cloud_will_be_and_switches_to_the_better_target(
     planner = planners.make("pos-rate", {"switch_factor": 1.5})
     planner._target = 3
     assert planner.plan(view([a, b], turn_radius=0.0)).label.startswith("local target 3")
+
+
+@pytest.mark.parametrize("grid_mode", [True, False])
+def test_reach_bounds_are_sums_of_box_maxima(grid_mode):
+    # The compiled dilation against scipy's maximum filter: B[r] = samples per step * sum over q <= r of the
+    # maximum over the square of half-width w_q (zero outside the window).
+    from scipy.ndimage import maximum_filter
+
+    from planners.posrate import reach_bounds
+
+    rng = np.random.default_rng(11)
+    mass = rng.random((13, 17)) ** 3
+    step, drift = (100.0, (0.4, -0.3)) if grid_mode else (150.0, (0.4, -0.3))
+    got = reach_bounds(mass, 100.0, step, 18.0, grid_mode, 5, drift)
+    spp = 1 if grid_mode else 2
+    moved = math.hypot(*drift) * step / 18.0
+    want = np.zeros(mass.size)
+    for q in range(1, 6):
+        half = (q if grid_mode else math.ceil(q * step / 100.0)) + math.ceil(q * moved / 100.0) + 1
+        want = want + maximum_filter(mass, size=2 * half + 1, mode="constant", cval=0.0).ravel()
+        assert np.array_equal(got[q], spp * want)
+    assert not got[0].any()
