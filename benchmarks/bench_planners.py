@@ -180,8 +180,32 @@ def mission(name, limits, clouds, mission_s, rng, find: bool) -> dict:
             "stalls": stalls, "stats": getattr(planner, "stats", None)}
 
 
+class _CpuTimed:
+    """A planner whose plan() calls are also timed in this thread's CPU seconds (the loop times their wall)."""
+
+    def __init__(self, planner):
+        self._planner = planner
+        self.cpu_s = 0.0
+
+    def plan(self, view):
+        t0 = time.thread_time()
+        try:
+            return self._planner.plan(view)
+        finally:
+            self.cpu_s += time.thread_time() - t0
+
+    def __getattr__(self, name):
+        return getattr(self._planner, name)
+
+
 def jsbsim_share(planner: str, scenario_name: str, seed: int) -> dict:
-    """Planner wall time against the whole run's, in one JSBSim run of a shipped scenario (truth hidden)."""
+    """Planner time against the whole run's, in one JSBSim run of a shipped scenario (truth hidden).
+
+    Wall: the loop's planner_wall_s over the run's wall. CPU: plan()'s thread CPU over the process's CPU
+    (MAVSDK's server is another process, so the run's CPU is undercounted and the share overstated). On a
+    loaded machine the CPU share is the steadier figure: a plan() call that is preempted counts whole
+    time slices of other processes in its wall time.
+    """
     from cosim import drift, loop, scenario
     from cosim.campaign import _preload
 
@@ -192,14 +216,26 @@ def jsbsim_share(planner: str, scenario_name: str, seed: int) -> dict:
     cloud = drift.drift(inst)
     for k in range(cloud.n_targets):  # never found: the planner works until the reserve sends it home
         cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+    timed: list[_CpuTimed] = []
+    make = loop.make_planner
+
+    def make_timed(*args, **kwargs):
+        timed.append(_CpuTimed(make(*args, **kwargs)))
+        return timed[-1]
+
     make_planner(planner)  # the planner's kernels loaded before the run's clock starts, as in a campaign
-    t0 = time.perf_counter()
-    res = loop.run(sc, instance=inst, drift_result=cloud)
-    wall = time.perf_counter() - t0
+    loop.make_planner = make_timed
+    try:
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = loop.run(sc, instance=inst, drift_result=cloud)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    finally:
+        loop.make_planner = make
     hours = res.sim_time_s / 3600.0
     return {"targets": cloud.n_targets, "sim_h": hours, "wall_per_h": wall / hours,
             "planner_per_h": res.planner_wall_s / hours, "plans": res.plans, "end": res.end_reason,
-            "share": res.planner_wall_s / wall}
+            "share": res.planner_wall_s / wall, "cpu_per_h": cpu / hours, "planner_cpu_per_h": timed[0].cpu_s / hours,
+            "cpu_share": timed[0].cpu_s / cpu}
 
 
 def main() -> None:
@@ -280,8 +316,10 @@ def main() -> None:
         print()
         print(f"JSBSim run, {args.jsbsim_scenario} seed {args.jsbsim_seed} ({j['targets']} target(s), truth hidden), "
               f"{args.jsbsim}: {j['sim_h']:.2f} h simulated, {j['plans']} plans, ended: {j['end']}")
-        print(f"  run wall {j['wall_per_h']:.2f} s per simulated hour, planner {j['planner_per_h']:.3f} s per "
-              f"simulated hour: {100.0 * j['share']:.1f} % of the run's wall time (issue 13: < 5 %)")
+        print(f"  wall: run {j['wall_per_h']:.2f} s per simulated hour, planner {j['planner_per_h']:.3f} s: "
+              f"{100.0 * j['share']:.1f} % of the run's wall time (issue 13: < 5 %)")
+        print(f"  CPU:  run {j['cpu_per_h']:.2f} s per simulated hour, planner {j['planner_cpu_per_h']:.3f} s: "
+              f"{100.0 * j['cpu_share']:.1f} % of the run's CPU time")
 
 
 if __name__ == "__main__":

@@ -13,26 +13,38 @@ Owns the lattice, its branch and bound, target switching and the planner's state
   horizon; a step observes the cells of its sample points (mid and end; the end only on the grid), each
   cell once, shifted by the cloud's drift between the sample's time and the binning time (the particles
   the aircraft sees then are where the drift takes them). The objective is the observed mass per second
-  of flight, J / T.
+  of flight, J / T. With `frontier_bonus` b > 0 a cell's mass counts (1 + b f) times, f the share of its
+  8 neighbours holding less than a quarter of its mass (searched water, or the cloud's edge;
+  `frontier_weighted`): the searched region then grows compactly, without unsearched holes that cost a
+  return later. The search is the same on the reweighted grid.
 - Bound: a node with g observed after time tau, r steps (s samples each) left, is bounded by
   (g + U) / (tau + r dt_min), U the smaller of the r s heaviest cells of the window and the sum over the
   next q = 1..r steps of s times the heaviest cell within q steps' reach (`reach_bounds`): every
-  completion observes at most r s new cells, each within reach, and takes at least r dt_min. Admissible, so with the node budget not hit the best path is exact
-  (tests check against exhaustive enumeration). An incumbent from a greedy rollout starts the search.
+  completion observes at most r s new cells, each within reach, and takes at least r dt_min. Admissible,
+  so with the node budget not hit the best path is exact (tests check against exhaustive enumeration).
+  An incumbent from a greedy rollout starts the search.
 - Receding horizon: the first `execute_steps` steps are flown, then the planner asks again.
-- Targets: the one with the highest probability per second in reach is worked on: for each unfound
-  target, the heaviest (horizon samples) cells of its belief at the intercept time over (transit time +
-  horizon time). Another target must beat the current one by `switch_factor` to draw the aircraft away
-  (hysteresis, so it does not oscillate). Transit aims at the nearest point of the target's eta-square
-  at the forecast arrival time (intercept-aware: where the cloud will be), re-aimed every
-  `transit_replan_s`. If nothing is in reach (the neighbourhood is searched out) it flies to the
-  heaviest cell of the target's belief, drift included.
+- Targets: going to each target first is valued by the best split of the time left between it and
+  another target: C_a(t) + C_b(T - transit_a - t - transit_ab) maximised over the stay t, C(t) the sum of
+  a target's heaviest cells at its forecast arrival, COVER_EFFICIENCY cells per step's time, plus
+  EARLY_WEIGHT times what that schedule finds by a quarter of T (finding sooner breaks ties;
+  `_allocation`). The aircraft works on the best first target; another must beat the current one by
+  `switch_margin` of probability to draw it away (hysteresis), and the choice stands for `retarget_s`
+  unless a target is found (the other targets are not scored in between: that is most of the planning
+  cost with two targets). This replaced a rule by probability per second over transit plus one horizon,
+  which let a searched-out target's dregs hold the aircraft (no better in paired campaigns either).
+  Transit aims at the nearest point of the target's eta-square at the forecast arrival time
+  (intercept-aware: where the cloud will be), re-aimed every `transit_replan_s`. If nothing is in reach
+  (the neighbourhood is searched out) it flies to the heaviest cell of the target's belief, drift
+  included.
+- Cost: the kernel (`_lattice_bnb`, compiled by cosim.jit) steps by precomputed rotations (`_step_tables`,
+  no trigonometry per node) and the reach bound is a compiled running maximum (`_reach_bounds`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Literal
+from typing import ClassVar
 
 import numpy as np
 from pydantic import Field
@@ -335,6 +347,23 @@ def reach_bounds(mass: np.ndarray, cell_m: float, step_m: float, speed_mps: floa
     return _reach_bounds(np.ascontiguousarray(mass, dtype=np.float64), halves, 1 if grid_mode else 2)
 
 
+def frontier_weighted(mass: np.ndarray, bonus: float, depleted: float = 0.25) -> np.ndarray:
+    """mass * (1 + bonus * the share of a cell's 8 neighbours holding less than `depleted` of its mass).
+
+    Cells beside searched water (or the cloud's edge) weigh more, so the searched region grows compactly
+    instead of leaving unsearched holes that cost a return later. The window's own border is not an edge:
+    the grid is extended by its edge values.
+    """
+    padded = np.pad(mass, 1, mode="edge")
+    ny, nx = mass.shape
+    low = np.zeros(mass.shape)
+    for dj in (-1, 0, 1):
+        for di in (-1, 0, 1):
+            if di or dj:
+                low += padded[1 + dj:1 + dj + ny, 1 + di:1 + di + nx] < depleted * mass
+    return mass * (1.0 + bonus * low / 8.0)
+
+
 def lattice_search(mass: np.ndarray, origin_m: tuple[float, float], cell_m: float, start: tuple[float, float, float],
                    deltas: np.ndarray, step_m: float, speed_mps: float, grid_mode: bool, horizon: int,
                    node_cap: int, drift_mps: tuple[float, float] = (0.0, 0.0), t_rep_s: float = 0.0):
@@ -379,11 +408,11 @@ class PosRateOptions(Options):
     node_cap: int = Field(100_000, ge=0, description="node expansions per local plan (0: the greedy rollout)")
     turn_margin: float = Field(1.15, ge=1.0, le=3.0, description="turns are planned at this multiple of the radius")
     eta: float = Field(0.75, gt=0.0, le=1.0, description="the eta-square aimed at in transit")
-    switching: Literal["rate", "allocation"] = Field(
-        "allocation", description="target choice: 'rate', the most probability per second over transit plus a "
-                                  "horizon; 'allocation', the best split of the time left between the targets")
-    switch_factor: float = Field(1.02, ge=1.0, description="another target must promise this much more ('rate') "
-                                                           "or this much more over the time left ('allocation')")
+    switch_margin: float = Field(0.002, ge=0.0, le=1.0,
+                                 description="another target must promise this much more probability over the "
+                                             "time left to draw the aircraft away")
+    frontier_bonus: float = Field(1.0, ge=0.0, le=10.0, description="extra weight of cells beside searched "
+                                                                     "water, times the share of such neighbours")
     retarget_s: float = Field(60.0, ge=0.0, description="the target choice stands this long (unless a target "
                                                         "is found); the other targets are not scored in between")
     transit_replan_s: float = Field(90.0, gt=0.0)
@@ -427,28 +456,25 @@ class PosRate:
             return fly_home(view)
         deltas, step, dt, grid_mode = self._lattice(view)
         horizon_s = self.options.horizon_steps * dt
-        several = len(view.targets) > 1
-        by_rate = self.options.switching == "rate"
         alive = {tv.target_id: tv for tv in view.targets}
         keep = (self._target in alive and tuple(sorted(alive)) == self._decided_ids
                 and view.t_s - self._decided_t_s < self.options.retarget_s)
-        if keep:  # the choice stands for retarget_s: only the current target's transit is needed
-            scored = {self._target: self._promise(view, alive[self._target], horizon_s, grid_mode, False)}
+        if keep or len(alive) == 1:  # only the current target's transit is needed
+            if self._target not in alive:
+                self._target = next(iter(alive))
+            scored = {self._target: self._transit(view, alive[self._target])}
         else:
-            scored = {tv.target_id: self._promise(view, tv, horizon_s, grid_mode, several and by_rate)
-                      for tv in view.targets}
-            if several and not by_rate:
-                values = self._allocation(view, alive, scored, dt)
-                scored = {k: (values[k],) + scored[k][1:] for k in scored}
-            best_id = max(sorted(scored), key=lambda k: scored[k][0])
+            scored = {k: self._transit(view, tv) for k, tv in alive.items()}
+            values = self._allocation(view, alive, scored, dt)
+            best_id = max(sorted(values), key=lambda k: values[k])
             if self._target not in alive:
                 self._target = best_id
-            elif best_id != self._target and scored[best_id][0] > self.options.switch_factor * scored[self._target][0]:
+            elif best_id != self._target and values[best_id] > values[self._target] + self.options.switch_margin:
                 self._target = best_id
                 self.stats["switches"] += 1
-            self._decided_t_s, self._decided_ids = view.t_s, tuple(sorted(alive))
+        self._decided_t_s, self._decided_ids = view.t_s, tuple(sorted(alive))
         target = alive[self._target]
-        _, transit_s, aim, _ = scored[self._target]
+        transit_s, aim, _ = scored[self._target]
         if transit_s > horizon_s:
             self.stats["transit"] += 1
             return Plan((self._wp(view, aim, grid_mode),), replan_after_s=self.options.transit_replan_s,
@@ -458,40 +484,24 @@ class PosRate:
     def _wp(self, view: View, p, grid_mode: bool) -> Waypoint:
         return waypoint(view, float(p[0]), float(p[1])) if grid_mode else Waypoint(float(p[0]), float(p[1]))
 
-    def _promise(self, view: View, target: TargetView, horizon_s: float, grid_mode: bool, score: bool = True):
-        """(probability per second the target promises, transit seconds, aim point) for target switching.
-
-        score=False: only the transit (one target left: nothing to switch to).
-        """
+    def _transit(self, view: View, target: TargetView):
+        """(transit seconds, aim point, particle positions at the arrival) to the target's forecast eta-square."""
         opts = self.options
         v = view.vehicle
         cell = view.limits.grid.cell_m
         t_arrive = view.t_s
         aim = (v.east_m, v.north_m)
         e = n = None
-        square = None
         for _ in range(opts.intercept_iterations):
             e, n = target.positions(t_arrive)
-            square = eta_square_binned(e, n, target.weights, opts.eta, cell / 4)
-            ce, cn, half = square
+            ce, cn, half = eta_square_binned(e, n, target.weights, opts.eta, cell / 4)
             inset = max(half - cell / 2, 0.0)
             aim = (min(max(v.east_m, ce - inset), ce + inset), min(max(v.north_m, cn - inset), cn + inset))
             before = t_arrive
             t_arrive = view.t_s + math.hypot(aim[0] - v.east_m, aim[1] - v.north_m) / view.limits.airspeed_mps
             if abs(t_arrive - before) < 1.0:  # converged (at once when the aircraft is inside the square)
                 break
-        transit_s = t_arrive - view.t_s
-        if not score:
-            return 0.0, transit_s, aim, (e, n)
-        ce, cn, half = square
-        reach = half + 300.0
-        nx = max(1, int(math.ceil(2 * reach / cell)))
-        e0, n0 = ce - reach, cn - reach
-        mass = view.limits.pod * belief.probability_grid(e, n, target.weights, e0, n0, cell, nx, nx)
-        k = self.options.horizon_steps * (1 if grid_mode else 2)
-        flat = mass.ravel()
-        top = float(np.partition(flat, flat.size - min(k, flat.size))[flat.size - min(k, flat.size):].sum())
-        return top / (transit_s + horizon_s), transit_s, aim, (e, n)
+        return t_arrive - view.t_s, aim, (e, n)
 
     def _allocation(self, view: View, alive: dict, scored: dict, dt: float) -> dict[int, float]:
         """Value of going to each target first: the probability the best split of the time left finds.
@@ -506,14 +516,14 @@ class PosRate:
         cell = lim.grid.cell_m
         caps, centres = {}, {}
         for k, tv in alive.items():
-            e, n = scored[k][3]
+            e, n = scored[k][2]
             w = np.asarray(tv.weights)
             ce, cn, half = eta_square_binned(e, n, w, 0.99, cell)
             half = min(half, MAX_CAPACITY_HALF_CELLS * cell)
             nx = max(1, int(math.ceil(2 * half / cell)))
             mass = lim.pod * belief.probability_grid(e, n, w, ce - half, cn - half, cell, nx, nx)
             caps[k] = np.concatenate(([0.0], np.cumsum(np.sort(mass.ravel())[::-1])))
-            centres[k] = scored[k][2]
+            centres[k] = scored[k][1]
         t_left = view.vehicle.time_left_s
         if lim.turn_radius_m > 0.0:  # a flying model still has to come home
             t_left -= max(math.dist(centres[k], view.home) for k in alive) / lim.airspeed_mps
@@ -525,21 +535,19 @@ class PosRate:
 
         values = {}
         for a in alive:
-            t_a = scored[a][1]
+            t_a = scored[a][0]
             span = max(t_left - t_a, 0.0)
             stay = np.linspace(0.0, span, ALLOCATION_SPLITS)
-            best = found(caps[a], stay[-1:])[0] * (1.0 + EARLY_WEIGHT) if len(alive) == 1 else None
+            best = -math.inf
             for b in alive:
                 if b == a:
                     continue
                 t_ab = math.dist(centres[a], centres[b]) / lim.airspeed_mps
-                total = found(caps[a], stay) + found(caps[b], span - stay - t_ab)
-                i = int(np.argmax(total))
                 early = 0.25 * t_left - t_a
-                got_early = (found(caps[a], np.array([min(early, stay[i])]))[0]
-                             + found(caps[b], np.array([early - stay[i] - t_ab]))[0])
-                v = float(total[i]) + EARLY_WEIGHT * float(got_early)
-                best = v if best is None else max(best, v)
+                v = float(np.max(found(caps[a], stay) + found(caps[b], span - stay - t_ab)
+                                 + EARLY_WEIGHT * (found(caps[a], np.minimum(stay, early))
+                                                   + found(caps[b], early - stay - t_ab))))
+                best = max(best, v)
             values[a] = best
         return values
 
@@ -563,6 +571,8 @@ class PosRate:
         e0, n0 = i0 * grid.cell_m - grid.half_size_m, j0 * grid.cell_m - grid.half_size_m
         nx, ny = i1 - i0 + 1, j1 - j0 + 1
         mass = view.limits.pod * belief.probability_grid(e, n, target.weights, e0, n0, grid.cell_m, nx, ny)
+        if opts.frontier_bonus > 0.0:
+            mass = frontier_weighted(mass, opts.frontier_bonus)
         x0, y0 = (grid.snap(v.east_m, v.north_m) if grid_mode else (v.east_m, v.north_m))
         choices, rate, expansions, capped = lattice_search(
             mass, (e0, n0), grid.cell_m, (x0, y0, v.heading_rad), deltas, step, view.limits.airspeed_mps,

@@ -125,7 +125,7 @@ def test_transit_aims_where_the_cloud_will_be_and_switches_to_the_better_target(
     # Hysteresis: once working on a target, a slightly better one does not pull the aircraft away.
     a = cloud(3, (0.0, 300.0), 300.0, seed=6, weight=1.0)
     b = cloud(4, (0.0, -300.0), 300.0, seed=7, weight=1.1)
-    planner = planners.make("pos-rate", {"switch_factor": 1.5})
+    planner = planners.make("pos-rate", {"switch_margin": 0.05})
     planner._target = 3
     assert planner.plan(view([a, b], turn_radius=0.0)).label.startswith("local target 3")
 
@@ -150,3 +150,34 @@ def test_reach_bounds_are_sums_of_box_maxima(grid_mode):
         want = want + maximum_filter(mass, size=2 * half + 1, mode="constant", cval=0.0).ravel()
         assert np.array_equal(got[q], spp * want)
     assert not got[0].any()
+
+
+def test_frontier_weighting_counts_depleted_neighbours_and_not_the_window_border():
+    from planners.posrate import frontier_weighted
+
+    mass = np.full((5, 5), 1.0)
+    mass[2, 1] = 0.0  # a searched cell beside (2, 2)
+    mass[1, 1] = 0.2  # below a quarter of (2, 2)'s mass: depleted for it
+    got = frontier_weighted(mass, 2.0)
+    assert got[2, 2] == pytest.approx(1.0 * (1.0 + 2.0 * 2 / 8))
+    # A corner cell of the window: its outside neighbours are its own edge values, not depleted.
+    assert got[4, 4] == pytest.approx(1.0)
+    assert got[0, 0] == pytest.approx(1.0 * (1.0 + 2.0 * 1 / 8))  # only (1, 1) is low next to it
+    assert got[2, 1] == 0.0  # a searched cell stays worthless
+    assert np.array_equal(frontier_weighted(mass, 0.0), mass)
+
+
+def test_allocation_leaves_a_searched_out_target_for_a_full_one_and_stays_on_a_fresh_one():
+    # The current target holds 5 % of its probability where the aircraft is; a full cloud waits 3 km away.
+    spent = cloud(0, (0.0, 0.0), 300.0, seed=8, weight=0.05)
+    full = cloud(1, (0.0, 3000.0), 300.0, seed=9, weight=1.0)
+    planner = planners.make("pos-rate")
+    planner._target = 0
+    assert planner.plan(view([spent, full], turn_radius=0.0)).label == "transit to target 1"
+    assert planner.stats["switches"] == 1
+    # The same two clouds both full: going back and forth buys nothing, the aircraft keeps its target.
+    fresh = cloud(0, (0.0, 0.0), 300.0, seed=8, weight=1.0)
+    planner = planners.make("pos-rate")
+    planner._target = 0
+    assert planner.plan(view([fresh, full], turn_radius=0.0)).label.startswith("local target 0")
+    assert planner.stats["switches"] == 0
