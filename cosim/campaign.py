@@ -30,8 +30,10 @@ with this package and its data installed, and the same Python environment)::
     cosim report runs/campaigns.sqlite --out runs/report
 
 The client (the `cosim campaign` process) holds the store, so the store path is local to it; workers
-write nothing but the drift cache they do not use (campaign tasks drift without the disk cache). Set
-`COSIM_CACHE_DIR` on the workers if their home directory is not writable.
+write nothing but their drift cache (`~/.cache/cosim/drift`, or `COSIM_CACHE_DIR`): every variant of a
+sweep that leaves the drift alone (altitude, detection model, object size) reuses the instance's drift,
+as does a later campaign on the same scenarios and seeds. Set `COSIM_CACHE_DIR` on the workers if their
+home directory is not writable (a read-only cache only costs speed).
 """
 
 from __future__ import annotations
@@ -113,8 +115,10 @@ def run_instance(scenario: Scenario, seed: int, planner_names: list[str], flight
 
     Returns one summary dict per (planner, flight), planner-major; a run that raises becomes a row with
     status "failed" and its reason, the other runs go on. `pairs` restricts the (planner, flight) runs (a
-    resumed campaign flies only what is missing). `use_cache=False` skips the drift disk cache (a
-    campaign drifts every instance exactly once, so caching would only fill the disk).
+    resumed campaign flies only what is missing). The drift goes through the disk cache (`use_cache=False`
+    skips it): the drift depends on the instance, not on the sensor or the aircraft, so a sweep's variants
+    of one seed (`uav.altitude_m`, the detection model, `targets.size_m`), a resumed task and a later
+    campaign of the same scenarios drift each instance once (some 20 s of CPU each) and read it after.
     """
     task_t0 = time.perf_counter()
     flights = _as_list(flight)
@@ -159,7 +163,7 @@ def _task(fn: Callable, scenario: Scenario, seed: int, pairs: list[tuple[str, st
     try:
         planners = list(dict.fromkeys(p for p, _ in pairs))
         flights = list(dict.fromkeys(f for _, f in pairs))
-        return fn(scenario, seed, planners, flights, pairs=pairs, use_cache=False)
+        return fn(scenario, seed, planners, flights, pairs=pairs)
     except Exception as exc:
         tb = traceback.format_exc(limit=5)
         return [_failed(scenario, seed, p, f, f"{type(exc).__name__}: {exc}", tb) for p, f in pairs]

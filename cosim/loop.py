@@ -414,6 +414,10 @@ def warm_kernels() -> None:
     fp.indices_inside_tiled(cloud, 0.5)
     fp.contains_point(frame.east_m, frame.north_m)
     fp.contains(e0.astype(float), n0.astype(float))
+    # the lateral-range models' (camera, inverse-cube) distance to the frame's track segment
+    from cosim.sensor.detection import Look, track_distance_m
+
+    track_distance_m(Look.of_frames(frame, frame), e0, n0)
 
 
 def _pos(belief: Belief) -> float:

@@ -93,3 +93,38 @@ def test_two_flight_models_draw_the_degradation(tmp_path):
     files = {p.name for p in C.write_report(fake_runs(flights=("grid", "jsbsim"), seeds=4), tmp_path / "rep")}
     assert "flight_degradation.png" in files
     assert (tmp_path / "rep" / "flight_degradation.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_mcnemar_exact_closed_forms():
+    # no discordant pair: no evidence; 0 of 5 the other way: 2 / 2^5; symmetric in b, c; never above 1
+    assert C.mcnemar_exact(0, 0) == 1.0
+    assert C.mcnemar_exact(0, 5) == pytest.approx(2 / 32) == C.mcnemar_exact(5, 0)
+    assert C.mcnemar_exact(1, 9) == pytest.approx(2 * (1 + 10) / 2**10)
+    assert C.mcnemar_exact(3, 3) == 1.0 and C.mcnemar_exact(4, 5) == 1.0
+
+
+def test_flight_comparison_pairs_targets_and_the_table_counts_runs_above_the_bound():
+    import json
+
+    df = fake_runs(flights=("grid", "jsbsim"), seeds=6)
+    df["targets"] = 2
+    # grid finds target 0 on every instance; jsbsim finds target 1 instead on seeds 0-1, both on seed 2
+    flags = {("grid", s): [True, False] for s in range(6)}
+    flags.update({("jsbsim", s): [True, False] for s in range(6)})
+    flags[("jsbsim", 0)] = flags[("jsbsim", 1)] = [False, True]
+    flags[("jsbsim", 2)] = [True, True]
+    df["summary_json"] = [json.dumps({"found_per_target": flags[(r.flight, r.seed)]}) for r in df.itertuples()]
+    df["found"] = [sum(flags[(r.flight, r.seed)]) for r in df.itertuples()]
+    fc = C.flight_comparison(df)
+    row = fc[(fc["flight"] == "jsbsim") & (fc["planner"] == "bnb15") & (fc["variant"] == VARIANTS[0])].iloc[0]
+    # same totals on seeds 0-1 (a bootstrap of counts would see no loss) but 2 targets lost, 3 gained
+    assert (row["lost_targets"], row["gained_targets"]) == (2, 3)
+    assert row["mcnemar_p"] == pytest.approx(C.mcnemar_exact(2, 3))
+    df.loc[(df["planner"] == "spiral") & (df["seed"] < 2), "belief_pos"] = 0.9  # above the bound 0.8
+    pt = C.paper_table(df)
+    over = pt.set_index(["variant", "flight", "planner"])["pos_over_bound"]
+    assert over[(VARIANTS[0], "grid", "spiral")] == 2 and over[(VARIANTS[0], "grid", "bnb15")] == 0
+    r = pt.iloc[0]
+    lo, hi = C.wilson(np.array([r["found"]]), r["targets"])
+    assert (r["success_wilson_lo"], r["success_wilson_hi"]) == (pytest.approx(lo[0]), pytest.approx(hi[0]))
+    assert "runs POS > bound" in C.text_report(df) and "McNemar" in C.text_report(df)

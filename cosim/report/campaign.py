@@ -9,8 +9,15 @@ pairing, which removes the instance-to-instance variance the planners share. Mea
 over the runs that found something, and says so: every mean is printed with its N ("N = found/flown").
 The survival curves include every run: the probability that the first find has happened by time t, the
 unfound runs counting as not found at every t, with a 95 % Wilson score interval at each t. Success on
-the first target is the share of instances whose first target (index 0) was found. The bound column is the mean of the runs' cloud bounds
-(cosim.metrics.cloud_bound): the belief POS a perfect searcher could have had with the same effort on scene.
+the first target is the share of instances whose first target (index 0) was found. The bound column is
+the mean of the runs' cloud bounds (cosim.metrics.cloud_bound): the belief POS a perfect searcher could
+have had with the same effort on scene. Beside it: the mean belief POS and the count of runs whose POS
+exceeds their bound (`pos_over_bound`; the bound's proof says none may, so anything but 0 is a bug). The
+success rate also gets the 95 % Wilson score interval of found / targets (targets taken as independent,
+which two targets of one instance are not quite: the bootstrap over instances is the honest one where they
+differ). The flight-model comparison counts the targets found under the reference model and lost under
+the other (and the reverse), paired by instance and target index, with the exact two-sided McNemar
+p-value of that split.
 
 Files written (mode 0644, or as the umask allows): report.md (the tables as Markdown), report.html (the
 same tables and interactive survival and success plots, offline), paper_table.csv, paired_differences.csv,
@@ -162,6 +169,8 @@ def paper_table(df):
                 ttf = bootstrap_mean(ok["time_to_first_find_s"].to_numpy(float) / 60.0)
                 first = bootstrap_mean(ok["first_target_found"].to_numpy(float))
                 bound = bootstrap_mean(ok["search_bound"].to_numpy(float))
+                wlo, whi = wilson(int(ok["found"].sum()), int(ok["targets"].sum()))
+                pos = ok["belief_pos"].to_numpy(float)
                 out.append({
                     "campaign": camp, "scenario": sc, "variant": var, "flight": fl, "planner": pl,
                     "n": n, "failed": int((gp["status"] != "ok").sum()),
@@ -173,9 +182,59 @@ def paper_table(df):
                     "n_with_find": int(ok["time_to_first_find_s"].notna().sum()),
                     "ttf_min": ttf[0], "ttf_lo": ttf[1], "ttf_hi": ttf[2],
                     "first_target_rate": first[0], "first_target_lo": first[1], "first_target_hi": first[2],
-                    "bound": bound[0],
+                    "success_wilson_lo": float(wlo), "success_wilson_hi": float(whi),
+                    "bound": bound[0], "pos": float(np.nanmean(pos)) if n else float("nan"),
+                    "pos_over_bound": pos_over_bound(ok),
                 })
     return pd.DataFrame(out)
+
+
+# Slack for rounding when a run's POS is compared with its bound (both are float sums of 10^4 weights).
+BOUND_TOLERANCE = 1e-9
+
+
+def pos_over_bound(runs) -> int:
+    """How many runs have a belief POS above their cloud bound (cosim.metrics: must be none, ever)."""
+    pos, bound = runs["belief_pos"].to_numpy(float), runs["search_bound"].to_numpy(float)
+    return int(np.sum(np.isfinite(pos) & np.isfinite(bound) & (pos > bound + BOUND_TOLERANCE)))
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value for b and c discordant pairs: 2 P(X <= min(b, c)), X ~ Bin(b + c, 1/2),
+    capped at 1 (1 when there is no discordant pair)."""
+    n, k = int(b) + int(c), min(int(b), int(c))
+    if n == 0:
+        return 1.0
+    from math import comb
+
+    return min(1.0, 2.0 * sum(comb(n, i) for i in range(k + 1)) / 2.0**n)
+
+
+def _found_per_target(runs) -> list[list[bool]]:
+    """Each run's found flags per target (from its summary; `found` of `targets` when absent)."""
+    import json
+
+    out = []
+    for r in runs.itertuples():
+        flags = None
+        text = getattr(r, "summary_json", None)
+        if isinstance(text, str) and text:
+            flags = json.loads(text).get("found_per_target")
+        if flags is None:
+            flags = [True] * int(r.found) + [False] * (int(r.targets) - int(r.found))
+        out.append([bool(f) for f in flags])
+    return out
+
+
+def discordant_targets(ref, other) -> tuple[int, int]:
+    """(b, c): targets found under `ref` but not `other`, and the reverse, pairing runs row by row (the
+    same instances in the same order) and targets by index: the counts McNemar's test is made of."""
+    b = c = 0
+    for fa, fb in zip(_found_per_target(ref), _found_per_target(other)):
+        for x, y in zip(fa, fb):
+            b += x and not y
+            c += y and not x
+    return b, c
 
 
 def _ok_by_seed(g, planner: str, flight: str):
@@ -231,10 +290,13 @@ def flight_comparison(df):
                 r = r.loc[seeds]
                 s = bootstrap_ratio(r["found"].to_numpy(float), tg)
                 loss = bootstrap_ratio(base["found"].to_numpy(float) - r["found"].to_numpy(float), tg)
+                b, c = discordant_targets(base, r)
                 out.append({"campaign": camp, "scenario": sc, "variant": var, "planner": pl, "flight": fl,
                             "reference": ref, "n": len(seeds), "success_rate": s[0], "success_lo": s[1],
                             "success_hi": s[2], "loss": loss[0], "loss_lo": loss[1], "loss_hi": loss[2],
-                            "bound": float(r["search_bound"].mean()) if len(r) else float("nan")})
+                            "lost_targets": b, "gained_targets": c, "mcnemar_p": mcnemar_exact(b, c),
+                            "bound": float(r["search_bound"].mean()) if len(r) else float("nan"),
+                            "pos_over_bound": pos_over_bound(r)})
     return pd.DataFrame(out)
 
 
@@ -260,7 +322,10 @@ def text_report(df, tables: tuple | None = None) -> str:
     lines = [f"# Campaign report", "",
              f"{len(df)} runs in the store selection, {int((df['status'] != 'ok').sum())} failed. "
              f"Intervals: 95 % percentile bootstrap over instances (B = {N_BOOT}, seed {BOOT_SEED}). "
-             "Bound: mean cloud bound of the runs (cosim.metrics).", ""]
+             "Success (Wilson): 95 % Wilson score interval of found / targets, targets taken as independent. "
+             "Bound: mean cloud bound of the runs (cosim.metrics); POS: mean belief POS; runs POS > bound "
+             "must be 0. Flight models: targets lost/gained against the reference, paired by instance and "
+             "target, with the exact McNemar test.", ""]
     for (camp, sc, var), cell in _cells(pt):
         first = cell.iloc[0]
         spread = f"{first['seed_spread_m']:.0f} m" if first["seed_spread_m"] is not None else "-"
@@ -272,11 +337,15 @@ def text_report(df, tables: tuple | None = None) -> str:
         for fl, cf in cell.groupby("flight", sort=False):
             lines += [f"### Paper table, flight model {fl}", ""]
             rows = [[r.planner, r.n, r.failed, _ci(r.success_rate, r.success_lo, r.success_hi),
+                     _ci(r.success_rate, r.success_wilson_lo, r.success_wilson_hi),
                      _ci(r.ttf_min, r.ttf_lo, r.ttf_hi, 1) + f" (N = {r.n_with_find}/{r.n})",
                      _ci(r.first_target_rate, r.first_target_lo, r.first_target_hi),
-                     "-" if not np.isfinite(r.bound) else f"{r.bound:.3f}"] for r in cf.itertuples()]
-            lines += _md(["planner", "N", "failed", "success rate", "mean t first find (min), runs with a find",
-                          "first target", "bound"], rows) + [""]
+                     "-" if not np.isfinite(r.pos) else f"{r.pos:.3f}",
+                     "-" if not np.isfinite(r.bound) else f"{r.bound:.3f}", r.pos_over_bound]
+                    for r in cf.itertuples()]
+            lines += _md(["planner", "N", "failed", "success rate (bootstrap)", "success rate (Wilson, targets)",
+                          "mean t first find (min), runs with a find", "first target", "POS", "bound",
+                          "runs POS > bound"], rows) + [""]
         if len(pdiff):
             d = pdiff[(pdiff["campaign"] == camp) & (pdiff["scenario"] == sc) & (pdiff["variant"] == var)]
             if len(d):
@@ -293,8 +362,11 @@ def text_report(df, tables: tuple | None = None) -> str:
                           ""]
                 rows = [[r.planner, r.flight, r.n, _ci(r.success_rate, r.success_lo, r.success_hi),
                          "-" if r.flight == r.reference else _ci(r.loss, r.loss_lo, r.loss_hi),
+                         "-" if r.flight == r.reference else f"{r.lost_targets}/{r.gained_targets}",
+                         "-" if r.flight == r.reference else f"{r.mcnemar_p:.3g}",
                          f"{r.bound:.3f}"] for r in f.itertuples()]
-                lines += _md(["planner", "flight", "N", "success rate", "lost", "bound"], rows) + [""]
+                lines += _md(["planner", "flight", "N", "success rate", "lost (paired bootstrap)",
+                              "targets lost/gained", "McNemar p (exact)", "bound"], rows) + [""]
     failed = df[df["status"] != "ok"]
     if len(failed):
         lines += ["## Failed runs", ""]
