@@ -88,17 +88,20 @@ sys.path.insert(0, {tests!r})
 import numba
 from cosim import loop, sensor
 from cosim.autopilot import estimator, guidance
+from cosim.sensor import camera, coverage, detection, kernels
 from conftest import make_scenario
 
 def signatures():
-    return {{(m.__name__, n): len(d.signatures) for m in (sensor, guidance, estimator) for n, d in vars(m).items()
+    return {{(m.__name__, n): len(d.signatures)
+             for m in (sensor, camera, coverage, detection, kernels, guidance, estimator) for n, d in vars(m).items()
              if isinstance(d, numba.core.registry.CPUDispatcher)}}
 
 loop.warm_kernels()
 before = signatures()
 sc = make_scenario(targets={{"distance_m": None, "positions": [{{"lat_deg": 53.76, "lon_deg": 7.19}}],
                             "spread_m": 0.0, "particles": 50}},
-                   forcing={{"current": "constant", "wind": "constant"}}, search={{"planner": "spiral", "flight": "jsbsim"}})
+                   forcing={{"current": "constant", "wind": "constant"}},
+                   search={{"planner": "spiral", "flight": "jsbsim", "detection": {{"model": "camera"}}}})
 res = loop.run(sc)
 assert res.metrics.found == [True]
 after = signatures()
