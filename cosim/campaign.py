@@ -301,9 +301,15 @@ def _open_client(scheduler: str | None, workers: int | None):
             from cosim.cli import UsageError
 
             raise UsageError(f"--scheduler: cannot connect to {scheduler}: {exc}") from None
+    import dask
+
     n = workers or os.cpu_count() or 1
-    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=logging.ERROR)
+    # No heartbeat time-to-live: on a loaded machine (a campaign at nice 19 beside other work) a busy worker
+    # can miss its heartbeats for minutes, and the scheduler would restart it and throw away the task in
+    # flight. The nanny still restarts a worker that dies, and the task is then retried.
+    with dask.config.set({"distributed.scheduler.worker-ttl": None}):
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR)
     return distributed.Client(cluster), cluster
 
 
