@@ -289,10 +289,66 @@ def test_report_writes_tables_and_plots(cluster, tiny, tmp_path, capsys):
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert int(cells[1]) == len(r)
         assert float(cells[3].split()[0]) == pytest.approx(success, abs=5e-4)
+        assert float(cells[4].split()[0]) == pytest.approx(success, abs=5e-4)  # the Wilson column
         if np.isfinite(ttf):
-            assert float(cells[4].split()[0]) == pytest.approx(ttf, abs=0.05)
-        assert float(cells[5].split()[0]) == pytest.approx(first, abs=5e-4)
-        assert float(cells[6]) == pytest.approx(bound, abs=5e-4)
+            assert float(cells[5].split()[0]) == pytest.approx(ttf, abs=0.05)
+        assert float(cells[6].split()[0]) == pytest.approx(first, abs=5e-4)
+        assert float(cells[7]) == pytest.approx(r["belief_pos"].mean(), abs=5e-4)
+        assert float(cells[8]) == pytest.approx(bound, abs=5e-4)
+        assert int(cells[9]) == int((r["belief_pos"] > r["search_bound"] + 1e-9).sum()) == 0
     table = pd.read_csv(out / "paper_table.csv")
     assert set(table["planner"]) == set(PLANNERS) and (table["success_lo"] <= table["success_rate"]).all()
     assert "Paper table" in capsys.readouterr().out
+
+
+def test_a_sweep_that_leaves_the_drift_alone_reuses_the_instances_drift(tiny):
+    # altitude, detection model and object size drift nothing: one cache entry for all their variants
+    a, b = campaign.make_variants([tiny], ["uav.altitude_m=60,400", "search.detection.model=camera"])
+    from cosim import drift
+
+    assert drift.cache_key(drift.make_instance(a.scenario, 5)) == drift.cache_key(drift.make_instance(b.scenario, 5))
+    other = campaign.make_variants([tiny], ["targets.object_type=1"])[0]
+    assert drift.cache_key(drift.make_instance(other.scenario, 5)) != drift.cache_key(drift.make_instance(a.scenario, 5))
+    first = campaign.run_instance(a.scenario, 5, ["spiral"], "grid")[0]
+    drift._MEMORY.clear()  # from the disk cache, as a worker of a later task (or campaign) reads it
+    second = campaign.run_instance(b.scenario, 5, ["spiral"], "grid")[0]
+    assert first["drift_wall_s"] > 0.0 and second["drift_wall_s"] == 0.0 and second["drift_cached"]
+
+
+def test_no_campaign_run_exceeds_the_cloud_bound_camera_raft_and_person_coastal_included(cluster, tmp_path):
+    """The detection campaigns of docs/campaigns/detection.md at small scale: every planner and flight model
+    they fly, the camera model, a life raft and a person in the water, offshore and on a cloud stranded on
+    Norderney's beach; and their altitude sweep's extremes. No run's belief POS may exceed its cloud bound."""
+    from conftest import make_scenario
+    from cosim import drift
+
+    _, client = cluster
+    offshore = make_scenario(name="offshore", targets={"count": [1, 2], "distance_m": 3000, "spread_m": 400,
+                                                      "particles": 400}, uav={"endurance_s": 1200.0})
+    # Just north of Norderney with a 0.6 m/s southward current: most of the cloud strands on the beach.
+    coastal = make_scenario(name="coastal", targets={"distance_m": None, "spread_m": 1000, "particles": 800,
+                                                    "positions": [{"lat_deg": 53.735, "lon_deg": 7.15}]},
+                            forcing={"current": "constant", "wind": "constant",
+                                     "constant": {"current_north_mps": -0.6}}, uav={"endurance_s": 1800.0})
+    store = tmp_path / "det.sqlite"
+    objects = ["search.detection.model=camera", "targets.object_type=26,1"]
+    campaign.run_dask_campaign(campaign.make_variants([offshore, coastal], objects), 1,
+                               ["spiral", "boustrophedon", "bnb35"], ["grid", "pointmass", "jsbsim"], seed=0,
+                               store_path=store, campaign="comparison", client=client, progress=False)
+    campaign.run_dask_campaign(campaign.make_variants([offshore, coastal], objects + ["uav.altitude_m=60,400"]), 1,
+                               ["boustrophedon"], ["pointmass"], seed=0, store_path=store, campaign="altitude",
+                               client=client, progress=False)
+    df = report.load(store)
+    assert len(df) == 2 * 2 * 9 + 2 * 2 * 2 and (df["status"] == "ok").all(), df[df["status"] != "ok"]["reason"]
+    assert (df["search_bound"] > 0).all() and (df["belief_pos"] > 0).any()
+    assert (df["belief_pos"] <= df["search_bound"] + 1e-9).all()
+    assert report.paper_table(df)["pos_over_bound"].sum() == 0
+    assert report.flight_comparison(df)["pos_over_bound"].sum() == 0
+    for row in df.itertuples():  # and per target, the bound's actual claim
+        bounds = json.loads(row.summary_json)["search_bound_per_target"]
+        assert row.search_bound == pytest.approx(np.mean(bounds))
+    # the case at hand: the coastal cloud did strand (read from the drift cache the campaign filled)
+    v = campaign.make_variants([coastal], ["targets.object_type=26"])[0]
+    cloud = drift.drift(drift.make_instance(v.scenario, 0))
+    e, n = cloud.east_m[0], cloud.north_m[0]
+    assert np.mean(np.hypot(e[-1] - e[-2], n[-1] - n[-2]) < 1e-3) > 0.2  # 0.225 after only 25 min
