@@ -125,10 +125,16 @@ def main(store: str) -> None:
           "their cloud bound.\n")
     pt = R.paper_table(df)
     above = pt[pt["success_wilson_lo"] > pt["bound"]]
-    print(f"Cells whose success is above their mean cloud bound beyond its Wilson interval: {len(above)} of "
+    print("Cells whose success is above their mean cloud bound beyond its Wilson interval (not a breach: a find "
+          f"freezes its target's POS and bound, see the note): {len(above)} of "
           f"{len(pt)}" + "".join(f"; {r.scenario} [{r.variant}] {r.planner}/{r.flight}" for r in above.itertuples())
           + ".\n")
     print(f"Repeat check (altitude 100 m against the comparison): {repeat_check(df)}.\n")
+    ok = df[df["status"] == "ok"]
+    for (camp, pl), g in ok.groupby(["campaign", "planner"]):
+        # the truth is drawn like a particle (a twin experiment), so found targets >= the POS's sum in expectation
+        print(f"Calibration, {camp} {pl}: {int(g['found'].sum())} targets found of {int(g['targets'].sum())}, "
+              f"the belief's POS sums to {float((g['belief_pos'] * g['targets']).sum()):.1f}.\n")
     for name, fn in (("detection-comparison", comparison), ("detection-altitude", altitude)):
         part = df[df["campaign"] == name]
         if len(part):
