@@ -309,6 +309,9 @@ def test_a_sweep_that_leaves_the_drift_alone_reuses_the_instances_drift(tiny):
     assert drift.cache_key(drift.make_instance(a.scenario, 5)) == drift.cache_key(drift.make_instance(b.scenario, 5))
     other = campaign.make_variants([tiny], ["targets.object_type=1"])[0]
     assert drift.cache_key(drift.make_instance(other.scenario, 5)) != drift.cache_key(drift.make_instance(a.scenario, 5))
+    # drifted afresh here, whatever earlier tests (the reference fixture flies seeds 0..9) left in the caches
+    drift._MEMORY.clear()
+    (drift.cache_dir() / f"{drift.cache_key(drift.make_instance(a.scenario, 5))}.npz").unlink(missing_ok=True)
     first = campaign.run_instance(a.scenario, 5, ["spiral"], "grid")[0]
     drift._MEMORY.clear()  # from the disk cache, as a worker of a later task (or campaign) reads it
     second = campaign.run_instance(b.scenario, 5, ["spiral"], "grid")[0]
