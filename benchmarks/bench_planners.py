@@ -202,7 +202,7 @@ def jsbsim_share(planner: str, scenario_name: str, seed: int) -> dict:
     """Planner time against the whole run's, in one JSBSim run of a shipped scenario (truth hidden).
 
     Wall: the loop's planner_wall_s over the run's wall. CPU: plan()'s thread CPU over the process's CPU
-    (MAVSDK's server is another process, so the run's CPU is undercounted and the share overstated). On a
+    (every thread: MAVSDK runs in process, as a C library on its own threads). On a
     loaded machine the CPU share is the steadier figure: a plan() call that is preempted counts whole
     time slices of other processes in its wall time.
     """
