@@ -241,6 +241,16 @@ def _mission_model(flight: str, sc: Scenario, instance: _drift.Instance, mission
                         estimator=sc.uav.estimator, bank_max_deg=sc.uav.bank_max_deg)
 
 
+def planning_pod(model: str, pod: float, sweep_width_m: float, footprint_m: float) -> float:
+    """What one pass over a footprint-wide cell is worth to a planner: the cookie-cutter's pod, else the
+    coverage factor of one pass, W / footprint width (at most 1): search theory's POD of a swath as wide as
+    the cell for a sensor of sweep width W. A person in the water seen from 100 m (W = 61 m under a 100 m
+    footprint) is 0.61 searched by one pass, not 1: the planners read it to weigh a cell's remaining mass."""
+    if model == "cookie-cutter" or not (sweep_width_m and footprint_m > 0.0):
+        return pod
+    return min(1.0, sweep_width_m / footprint_m)
+
+
 def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, planner: str, flight: str, plan_obj,
          model, grid: CellGrid, home: tuple[float, float], flying: bool, wall0: float, pacer,
          mission: FileMission | None = None, watch=None) -> RunResult:
@@ -249,9 +259,10 @@ def _fly(sc: Scenario, instance: _drift.Instance, result: _drift.DriftResult, pl
     sweep_width_m = detection.sweep_width_m()
     detector = Detector(pod, _drift.stream(instance.seed, "sensor"))
     turn_radius_m = sc.uav.airspeed_mps**2 / (G0_MPS2 * math.tan(math.radians(PLANNING_BANK_DEG))) if flying else 0.0
-    limits = Limits(airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m,
-                    footprint_m=sc.footprint_m if flying else grid.cell_m, turn_radius_m=turn_radius_m, grid=grid,
-                    connectivity=sc.search.connectivity, pod=pod, sweep_width_m=sweep_width_m,
+    footprint_m = sc.footprint_m if flying else grid.cell_m
+    limits = Limits(airspeed_mps=sc.uav.airspeed_mps, altitude_m=sc.uav.altitude_m, footprint_m=footprint_m,
+                    turn_radius_m=turn_radius_m, grid=grid, connectivity=sc.search.connectivity,
+                    pod=planning_pod(detection.name, pod, sweep_width_m, footprint_m), sweep_width_m=sweep_width_m,
                     detection_model=detection.name)
     n_targets = instance.n_targets
     belief = Belief([sc.targets.particles] * n_targets)

@@ -55,7 +55,7 @@ class Limits:
     turn_radius_m: float  # 0 for the grid model
     grid: CellGrid
     connectivity: int  # 4 or 8 (grid model moves)
-    pod: float  # probability of detection inside the footprint
+    pod: float  # what one pass over a cell is worth (cosim.loop.planning_pod: pod, or W / footprint width)
     sweep_width_m: float | None = None  # effective sweep width of the detection model (space tracks by it)
     detection_model: str | None = None  # "cookie-cutter", "inverse-cube" or "camera"
 

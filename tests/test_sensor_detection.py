@@ -242,14 +242,25 @@ def test_planners_see_the_sweep_width_in_their_limits(monkeypatch):
     real = Spiral.plan
 
     def spy(self, view):
-        seen.append((view.limits.sweep_width_m, view.limits.detection_model))
+        seen.append((view.limits.sweep_width_m, view.limits.detection_model, view.limits.pod))
         return real(self, view)
 
     monkeypatch.setattr(Spiral, "plan", spy)
     sc = make_scenario(uav={"endurance_s": 300.0},
-                       search={"detection": {"model": "inverse-cube", "sweep_width_m": 250.0}})
+                       search={"detection": {"model": "inverse-cube", "sweep_width_m": 60.0}})
     loop.run(sc)
-    assert seen and all(s == (pytest.approx(InverseCube(250.0).sweep_width_m()), "inverse-cube") for s in seen)
+    w = InverseCube(60.0).sweep_width_m()
+    # one pass over a 100 m cell with a 60 m sweep width is worth 0.6 of it to the planners, not the whole
+    assert seen and all(s == (pytest.approx(w), "inverse-cube", pytest.approx(w / 100.0)) for s in seen)
+
+
+def test_planning_pod_is_the_cookie_cutters_pod_else_the_coverage_factor_of_one_pass():
+    from cosim.loop import planning_pod
+
+    assert planning_pod("cookie-cutter", 0.8, 80.0, 100.0) == 0.8
+    assert planning_pod("camera", 1.0, 60.6, 100.0) == pytest.approx(0.606)  # a person in the water at 100 m
+    assert planning_pod("camera", 1.0, 242.5, 100.0) == 1.0  # a raft from 400 m: capped, one pass is all
+    assert planning_pod("inverse-cube", 1.0, 250.0, 250.0) == 1.0
 
 
 def test_the_objects_size_is_not_part_of_the_drift_cache_key():
