@@ -44,12 +44,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+
+import numpy as np
 from typing import NamedTuple
 
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint
-from cosim.autopilot.guidance import (AIRSPEED_LIMITS, G, L1Params, SetpointShaper, TecsParams, TecsState,
-                                     _l1_loiter, _l1_track, _tecs, altitude_limits, l1_track)
+from cosim.autopilot.guidance import (AIRSPEED_LIMITS, G_XTRACK, GUIDE_STATE_SIZE, P_BANK_LIM, L1Params,
+                                     SetpointShaper, TecsParams, _guide, altitude_limits, guide_params)
 from cosim.autopilot.navigator import LOITER_RADIUS_M, Navigator, NavSetpoint
 from cosim.autopilot.params import Param, ParamTable
 
@@ -92,18 +94,15 @@ class Autopilot:
         self.battery = battery
         self.home = (float(home[0]), float(home[1]))
         self.area_half_size_m = area_half_size_m
+        self._limits = limits
         self.l1 = replace(l1, bank_max_rad=min(l1.bank_max_rad, limits.bank_max_rad))
-        self.limits = limits
         self.navigator = Navigator(altitude_m, self.home[0], self.home[1], loiter_radius_m)
         self.commander = _cmd.Commander()
-        self._tecs = TecsState()
-        self._v_f: float | None = None  # complementary-filtered airspeed and its integrator
-        self._v_i = 0.0
-        self._vdot = 0.0
+        # the compiled guidance step's state (guidance.G_*): speed filter, TECS integrators, cross-track error
+        self._g = np.zeros(GUIDE_STATE_SIZE)
         self.rtl_airspeed_mps: float | None = None  # best-range return airspeed (set by the flight model)
         self.motor_off = False  # the battery is empty: no thrust, glide to the surface
         self.setpoint: NavSetpoint | None = None
-        self.crosstrack_m = 0.0
         self._takeoff: tuple[float, float, float] | None = None  # launch east, north, heading
         # jerk-limited altitude and airspeed setpoints (ruckig; solved only when a setpoint changes)
         self.alt_shaper = SetpointShaper(altitude_limits(tecs_params))
@@ -112,6 +111,24 @@ class Autopilot:
         self.speed_shaper.reset(airspeed_mps)
         self.tecs_params = tecs_params  # also the compiled step's parameter array
         self.params = self._param_table()
+
+    @property
+    def l1(self) -> L1Params:
+        return self._l1
+
+    @l1.setter
+    def l1(self, l1: L1Params) -> None:
+        self._l1 = l1  # the compiled guidance step reads its parameters from an array: it follows here
+        self._guide_p = guide_params(l1, self._limits.bank_max_rad, SPEED_FILTER_OMEGA, VDOT_TAU_S)
+
+    @property
+    def limits(self) -> AttitudeLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: AttitudeLimits) -> None:
+        self._limits = limits
+        self._guide_p[P_BANK_LIM] = limits.bank_max_rad
 
     @property
     def tecs_params(self) -> TecsParams:
@@ -218,92 +235,63 @@ class Autopilot:
     def home_accept_m(self) -> float:
         return self.navigator.loiter_radius_m + _cmd.HOME_ACCEPT_MARGIN_M
 
+    @property
+    def crosstrack_m(self) -> float:
+        """The last tick's cross-track error (m, > 0 right of the track; on a loiter, outside the circle)."""
+        return float(self._g[G_XTRACK])
+
     def update(self, s: NavState, dt_s: float, accel_x_mps2: float | None = None) -> tuple[AttitudeSetpoint, int]:
         """One guidance tick: navigator -> L1 + TECS. Returns the attitude setpoint and waypoints reached.
 
         accel_x_mps2: the accelerometer's body-x specific force, for TECS's speed rate (None: no IMU)."""
-        self._speed_filter(s, dt_s, accel_x_mps2)
-        if self.commander.mode == _cmd.TAKEOFF:
+        cmd = self.commander
+        if cmd.mode == _cmd.TAKEOFF:
             if s.alt_m < self.altitude_m - TAKEOFF_DONE_M and not self.motor_off:
-                return self._climb_out(s, dt_s), 0
+                return self._climb_out(s, dt_s, accel_x_mps2), 0
             nav = self.navigator
             nav.prev = (s.east_m, s.north_m)
             self.alt_shaper.reset(s.alt_m)  # shape the last metres from where the climb-out left off
-            self.commander.request(_cmd.AUTO if not nav.complete else _cmd.LOITER, "autopilot")
+            cmd.request(_cmd.AUTO if not nav.complete else _cmd.LOITER, "autopilot")
             if nav.complete and nav.loiter_centre is None:
                 nav.loiter_centre = (s.east_m, s.north_m)
+        p = self.l1
         vg = math.hypot(s.vel_e_mps, s.vel_n_mps)
-        l1_m = self.l1.damping * self.l1.period_s * max(vg, 1.0) / math.pi
-        sp, reached = self.navigator.update(s.east_m, s.north_m, s.t_s, l1_m)
+        l1_m = p.damping * p.period_s * max(vg, 1.0) / math.pi
+        nav = self.navigator
+        sp, reached = nav.update(s.east_m, s.north_m, s.t_s, l1_m)
         self.setpoint = sp
         # DO_CHANGE_SPEED: the shaper ramps TECS to the new setpoint, within what the airframe flies
-        wanted = self.navigator.speed_mps
-        if self.commander.mode == _cmd.RTL and self.rtl_airspeed_mps is not None:
+        wanted = nav.speed_mps
+        mode = cmd.mode
+        if mode == _cmd.RTL and self.rtl_airspeed_mps is not None:
             wanted = self.rtl_airspeed_mps  # the speed the return's energy was planned for (faster into a headwind)
         v_sp = self.cruise_airspeed_mps if wanted is None else min(max(wanted, AIRSPEED_MIN_MPS), AIRSPEED_MAX_MPS)
         self.airspeed_mps = v_sp
-        if self.commander.mode == _cmd.AUTO and self.navigator.complete:
-            self.commander.request(_cmd.LOITER, "autopilot")
-        # the compiled L1 and TECS steps, called directly (l1_track / tecs are their typed faces)
-        p = self.l1
+        if mode == _cmd.AUTO and nav.complete:
+            cmd.request(_cmd.LOITER, "autopilot")
+        # jerk-limited setpoints; with the motor stopped the altitude setpoint is the surface (a glide)
+        h_ref, hdot_ff, _ = self.alt_shaper.update(0.0 if self.motor_off else float(sp.alt_m), s.t_s)
+        v_ref, vdot_ff, _ = self.speed_shaper.update(v_sp, s.t_s)
         # (floats: a mission's integer or numpy coordinates would each compile another specialisation)
-        if sp.kind == "track":
-            _, bank, self.crosstrack_m, _ = _l1_track(float(sp.prev_e), float(sp.prev_n), float(sp.next_e),
-                                                      float(sp.next_n), s.east_m, s.north_m, s.vel_e_mps,
-                                                      s.vel_n_mps, p.period_s, p.damping, p.bank_max_rad)
-        else:
-            _, bank, self.crosstrack_m, _ = _l1_loiter(float(sp.next_e), float(sp.next_n), float(sp.radius_m),
-                                                       float(sp.direction), s.east_m, s.north_m, s.vel_e_mps,
-                                                       s.vel_n_mps, p.period_s, p.damping, p.bank_max_rad,
-                                                       p.loiter_tau_s)
-        thr, pitch = self._tecs_step(0.0 if self.motor_off else float(sp.alt_m), s, dt_s, shaped=True)
-        lim = self.limits.bank_max_rad
-        return AttitudeSetpoint(max(-lim, min(lim, bank)), pitch, thr), reached
+        bank, pitch, thr = _guide(self._g, self._guide_p, self._tecs_arr, sp.kind != "track", float(sp.prev_e),
+                                  float(sp.prev_n), float(sp.next_e), float(sp.next_n), float(sp.radius_m),
+                                  float(sp.direction), float(h_ref), float(hdot_ff), float(v_ref), float(vdot_ff),
+                                  self._limits.bank_max_rad,
+                                  0.0 if self.motor_off else -1.0, dt_s,
+                                  0.0 if accel_x_mps2 is None else accel_x_mps2, accel_x_mps2 is not None, *s)
+        return AttitudeSetpoint(bank, pitch, thr), reached
 
-    def _speed_filter(self, s: NavState, dt_s: float, accel_x_mps2: float | None) -> None:
-        """AP_TECS's complementary filter: pitot airspeed at low frequency, the accelerometer above."""
-        v = s.airspeed_mps
-        vdot = 0.0 if accel_x_mps2 is None else accel_x_mps2 - G * math.sin(s.pitch_rad)
-        if self._v_f is None:
-            self._v_f, self._v_i = v, 0.0
-        else:
-            w = SPEED_FILTER_OMEGA
-            err = v - self._v_f
-            self._v_i += err * w * w * dt_s
-            self._v_f += (self._v_i + vdot + err * w * 1.4142135623730951) * dt_s
-        # TECS's speed-rate feedback is low-passed (AP_TECS filters _vel_dot likewise): at 10 Hz an unfiltered
-        # accelerometer rate closes a throttle limit cycle at the guidance Nyquist rate with JSBSim's thrust
-        # The filter's integrator converges on minus the accelerometer's bias along the flight path (in steady
-        # flight I = -mean(Vdot_acc)): the rate TECS feeds back is corrected by it, or a 0.03 m/s^2 bias would
-        # hold the speed tau_v x bias off its setpoint through TECS's integrators.
-        a = min(1.0, dt_s / VDOT_TAU_S)
-        self._vdot += a * (vdot + self._v_i - self._vdot)
-
-    def _tecs_step(self, alt_sp_m: float, s: NavState, dt_s: float, shaped: bool = False) -> tuple[float, float]:
-        """(throttle, pitch) from one TECS step towards alt_sp_m and the airspeed setpoint."""
-        v = self._v_f if self._v_f is not None else s.airspeed_mps
-        if shaped:
-            h_ref, hdot_ff, _ = self.alt_shaper.update(alt_sp_m, s.t_s)
-            v_ref, vdot_ff, _ = self.speed_shaper.update(self.airspeed_mps, s.t_s)
-        else:
-            h_ref, hdot_ff, v_ref, vdot_ff = alt_sp_m, 0.0, self.airspeed_mps, 0.0
-        st = self._tecs
-        thr, pitch, _, _, i_thr, i_pitch = _tecs(float(h_ref), float(v_ref), s.alt_m, s.climb_mps, v, self._vdot,
-                                                 s.roll_rad, dt_s, st.i_thr, st.i_pitch, self._tecs_arr,
-                                                 float(hdot_ff), float(vdot_ff))
-        self._tecs = TecsState(i_thr, i_pitch)
-        return (0.0 if self.motor_off else thr), pitch
-
-    def _climb_out(self, s: NavState, dt_s: float) -> AttitudeSetpoint:
+    def _climb_out(self, s: NavState, dt_s: float, accel_x_mps2: float | None) -> AttitudeSetpoint:
+        """NAV_TAKEOFF: L1 on the launch line with the bank held near level, full throttle, TECS pitch towards
+        the search altitude (unshaped: the climb demand sits at TECS's climb limit)."""
         e0, n0, hdg = self._takeoff
-        lat = l1_track(e0, n0, e0 + TAKEOFF_LINE_M * math.sin(hdg), n0 + TAKEOFF_LINE_M * math.cos(hdg),
-                       s.east_m, s.north_m, s.vel_e_mps, s.vel_n_mps, self.l1)
-        self.setpoint = NavSetpoint("track", e0, n0, e0 + TAKEOFF_LINE_M * math.sin(hdg),
-                                    n0 + TAKEOFF_LINE_M * math.cos(hdg), self.altitude_m)
-        self.crosstrack_m = lat.crosstrack_m
-        _, pitch = self._tecs_step(self.altitude_m, s, dt_s)
-        bank = max(-TAKEOFF_BANK_MAX_RAD, min(TAKEOFF_BANK_MAX_RAD, lat.bank_rad))
-        return AttitudeSetpoint(bank, pitch, 0.0 if self.motor_off else self.tecs_params.thr_max)
+        e1, n1 = e0 + TAKEOFF_LINE_M * math.sin(hdg), n0 + TAKEOFF_LINE_M * math.cos(hdg)
+        self.setpoint = NavSetpoint("track", e0, n0, e1, n1, self.altitude_m)
+        bank, pitch, thr = _guide(self._g, self._guide_p, self._tecs_arr, False, e0, n0, e1, n1, 0.0, 1.0,
+                                  float(self.altitude_m), 0.0, float(self.airspeed_mps), 0.0, TAKEOFF_BANK_MAX_RAD,
+                                  0.0 if self.motor_off else self.tecs_params.thr_max, dt_s,
+                                  0.0 if accel_x_mps2 is None else accel_x_mps2, accel_x_mps2 is not None, *s)
+        return AttitudeSetpoint(bank, pitch, thr)
 
 
 __all__ = ["Autopilot", "NavState"]

@@ -48,6 +48,9 @@ runs only on a change (a few microseconds); a steady setpoint costs one comparis
 Speed: the L1 and TECS steps run every guidance tick, so their arithmetic is compiled with numba
 (`_l1_track`, `_l1_loiter`, `_tecs`, cached on disk); `l1_track`, `l1_loiter` and `tecs` are the typed
 Python faces that return the NamedTuples. The compiled step is 3x faster than the same code interpreted.
+The autopilot calls them through one compiled guidance step, `_guide`: the speed filter, L1 and TECS in one
+call per tick, their state and parameters in two arrays (G_* and P_* indices), so a tick builds no Python
+objects between the navigator's setpoint and the attitude setpoint.
 """
 
 from __future__ import annotations
@@ -254,6 +257,63 @@ def tecs(h_sp_m: float, v_sp_mps: float, h_m: float, hdot_mps: float, v_mps: flo
         float(roll_rad), float(dt_s), float(st.i_thr), float(st.i_pitch), arr, float(hdot_ff_mps),
         float(vdot_ff_mps2))
     return TecsOutput(thr, pitch, hdot_sp, e_err), TecsState(i_thr, i_pitch)
+
+
+# --- the compiled guidance step ------------------------------------------------------------------------
+
+# The autopilot's state the compiled step carries from tick to tick, in one array (index names):
+# the complementary-filtered airspeed and its integrator, the speed rate TECS feeds back, TECS's two
+# integrators, whether the speed filter has started, and the last cross-track error (metres, > 0 right).
+G_V_F, G_V_I, G_VDOT, G_I_THR, G_I_PITCH, G_STARTED, G_XTRACK = range(7)
+GUIDE_STATE_SIZE = 7
+
+
+# The guidance step's parameters, in one array (index names): L1's period, damping and bank limit, the
+# loiter's course time constant, the bank limit of the attitude setpoint, the speed filter's omega and the
+# speed rate's low-pass time constant.
+P_PERIOD, P_DAMPING, P_L1_BANK, P_LOITER_TAU, P_BANK_LIM, P_OMEGA, P_VDOT_TAU = range(7)
+
+
+def guide_params(l1: L1Params, bank_lim_rad: float, omega: float, vdot_tau_s: float) -> np.ndarray:
+    """The parameter array `_guide` takes (P_* indices)."""
+    return np.array([l1.period_s, l1.damping, l1.bank_max_rad, l1.loiter_tau_s, bank_lim_rad, omega, vdot_tau_s])
+
+
+@jit()
+def _guide(g, p, tecs_p, loiter, a_e, a_n, b_e, b_n, radius_m, direction, h_ref_m, hdot_ff_mps, v_ref_mps,
+           vdot_ff_mps2, bank_lim_rad, thr_fixed, dt_s, accel_x_mps2, has_accel, t_s, pos_e, pos_n, alt_m, vel_e,
+           vel_n, climb_mps, v_air_mps, roll_rad, pitch_rad, yaw_rad):
+    """One guidance tick after the navigator: the speed filter, L1 (a track a -> b, or a loiter about b) and
+    TECS, in one compiled call. The estimate comes last, as the fields of the autopilot's NavState. Updates the
+    state array g (G_* indices) and returns (bank, pitch, throttle); bank is clipped to bank_lim_rad and the
+    throttle is thr_fixed when that is >= 0 (the climb-out's full throttle, or 0 with the motor stopped). The
+    filter and the speed rate are the autopilot's (its docstring); p holds the parameters (P_* indices)."""
+    vdot = accel_x_mps2 - G * math.sin(pitch_rad) if has_accel else 0.0
+    omega = p[P_OMEGA]
+    if g[G_STARTED] == 0.0:
+        g[G_V_F] = v_air_mps
+        g[G_V_I] = 0.0
+        g[G_STARTED] = 1.0
+    else:
+        err = v_air_mps - g[G_V_F]
+        g[G_V_I] += err * omega * omega * dt_s
+        g[G_V_F] += (g[G_V_I] + vdot + err * omega * 1.4142135623730951) * dt_s
+    a = min(1.0, dt_s / p[P_VDOT_TAU])
+    g[G_VDOT] += a * (vdot + g[G_V_I] - g[G_VDOT])
+    if loiter:
+        _, bank, xtrack, _ = _l1_loiter(b_e, b_n, radius_m, direction, pos_e, pos_n, vel_e, vel_n, p[P_PERIOD],
+                                        p[P_DAMPING], p[P_L1_BANK], p[P_LOITER_TAU])
+    else:
+        _, bank, xtrack, _ = _l1_track(a_e, a_n, b_e, b_n, pos_e, pos_n, vel_e, vel_n, p[P_PERIOD], p[P_DAMPING],
+                                       p[P_L1_BANK])
+    g[G_XTRACK] = xtrack
+    thr, pitch, _, _, i_thr, i_pitch = _tecs(h_ref_m, v_ref_mps, alt_m, climb_mps, g[G_V_F], g[G_VDOT], roll_rad,
+                                             dt_s, g[G_I_THR], g[G_I_PITCH], tecs_p, hdot_ff_mps, vdot_ff_mps2)
+    g[G_I_THR] = i_thr
+    g[G_I_PITCH] = i_pitch
+    if thr_fixed >= 0.0:
+        thr = thr_fixed
+    return max(-bank_lim_rad, min(bank_lim_rad, bank)), pitch, thr
 
 
 # --- setpoint shaping ----------------------------------------------------------------------------------
