@@ -99,7 +99,8 @@ def _imu_tick(z, i, roll, pitch, yaw, alt_m, airspeed_mps, f0, f1, f2, bias, sig
     z[i:i+8] are the tick's standard normals: AHRS roll, pitch, yaw, accelerometer x, y, z, barometer,
     pitot; sig = (baro, airspeed, attitude, accel) sigmas. With `integrate`, x (e, n, h, ve, vn, vh) moves
     by the trapezoid of the previous and this tick's acceleration, which is also summed into u_sum, and
-    the barometer into acc = (sum, count). Returns the estimate, the pitot airspeed and the AHRS attitude.
+    the barometer into acc = (sum, count). Returns the estimate, the pitot airspeed, the AHRS attitude and
+    the accelerometer's body-x reading (bias and noise as the filter saw it).
     """
     sb, sas, satt, sacc = sig[0], sig[1], sig[2], sig[3]
     r = roll + satt * z[i]
@@ -117,7 +118,7 @@ def _imu_tick(z, i, roll, pitch, yaw, alt_m, airspeed_mps, f0, f1, f2, bias, sig
     if integrate:
         acc[0] += alt_m + sb * z[i + 6]
         acc[1] += 1.0
-    return x[0], x[1], x[2], x[3], x[4], x[5], airspeed_mps + sas * z[i + 7], r, p, y
+    return x[0], x[1], x[2], x[3], x[4], x[5], airspeed_mps + sas * z[i + 7], r, p, y, f0 + bias[0] + sacc * z[i + 3]
 
 
 @jit()
@@ -231,14 +232,17 @@ class GpsImuKalman:
         predicts over the fix interval with the interval's mean acceleration (the same kinematics) before
         the updates; the barometer samples of the interval are averaged into one update (sigma / sqrt(k)).
         """
-        i = self._take(8)  # AHRS (3), accelerometer (3), barometer, pitot
+        i = self._zi  # AHRS (3), accelerometer (3), barometer, pitot
+        if i + 8 <= len(self._z):
+            self._zi = i + 8
+        else:
+            i = self._take(8)
         first = not self._init
-        e, n, h, ve, vn, vh, v_air, roll, pitch, yaw = _imu_tick(
-            self._z, i, true.roll_rad, true.pitch_rad, true.yaw_rad, true.alt_m, true.airspeed_mps,
-            imu_body_mps2[0], imu_body_mps2[1], imu_body_mps2[2], self._bias, self._sig_tick, self._x,
-            self._u_prev, self._u_sum, self._acc, self.dt_s, not first)
-        # the accelerometer's body-x reading (bias and noise as the filter saw it), for TECS's speed rate
-        self.accel_x_mps2 = float(imu_body_mps2[0] + self._bias[0] + self._sig_tick[3] * self._z[i + 3])
+        f0, f1, f2 = imu_body_mps2
+        # accel_x_mps2: the accelerometer's body-x reading, for TECS's speed rate
+        e, n, h, ve, vn, vh, v_air, roll, pitch, yaw, self.accel_x_mps2 = _imu_tick(
+            self._z, i, true.roll_rad, true.pitch_rad, true.yaw_rad, true.alt_m, true.airspeed_mps, f0, f1, f2,
+            self._bias, self._sig_tick, self._x, self._u_prev, self._u_sum, self._acc, self.dt_s, not first)
         if first:
             self.kf.x = self._gps(true)
             self._init = True
