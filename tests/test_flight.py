@@ -280,6 +280,7 @@ def test_kalman_estimate_against_truth_on_a_straight_flight():
 
 def test_truth_estimator_passes_the_state_through_exactly():
     m = jsb(estimator="truth")
+    m.compiled_tick = False  # the Python estimator object's pass-through (the compiled tick's: below)
     m.set_waypoints([Waypoint(300.0, 2000.0)])
     pairs = []
     inner = m.estimator.update
@@ -293,6 +294,10 @@ def test_truth_estimator_passes_the_state_through_exactly():
     fly(m, 10.0)
     assert len(pairs) == 10 * m.guidance_hz and all(out is true for true, out in pairs)
     assert m.estimate == pairs[-1][0]
+    c = jsb(estimator="truth")
+    c.set_waypoints([Waypoint(300.0, 2000.0)])
+    fly(c, 10.0)
+    assert c.steady_ticks > 0 and c.estimate == pairs[-1][0]  # the compiled tick flew on the same true state
 
 
 @pytest.mark.parametrize("cls", [JSBSimFlight, PointMassFlight])
@@ -374,3 +379,41 @@ def test_calm_air_and_an_air_start_keep_the_default_heading():
     air = JSBSimFlight(FRAME, T0, wind_at_100m(0.0, 14.0), V, H, 3600.0, square_footprint(100.0),
                        np.random.default_rng(2))
     assert calm.start_heading_deg == 0.0 and air.start_heading_deg == 0.0
+
+
+def _eventful_flight(cls, compiled: bool, estimator: str):
+    """Legs with turns and a pass-through, the end of the mission (LOITER), an energy RTL and the return home,
+    in wind and turbulence; returns every frame and the model."""
+    kw = dict(forcing=wind_at_100m(7.0, -4.0), turbulence="moderate" if cls is JSBSimFlight else "off",
+              rng=np.random.default_rng(11), estimator=estimator, endurance_s=3600.0, area_half_size_m=20_000.0)
+    m = jsb(**kw) if cls is JSBSimFlight else PointMassFlight(FRAME, T0, footprint_fn=square_footprint(100.0),
+                                                              airspeed_mps=V, altitude_m=H, **kw)
+    m.compiled_tick = compiled
+    m.set_waypoints([Waypoint(0.0, 2500.0), Waypoint(0.0, 3000.0), Waypoint(1500.0, 3500.0),
+                     Waypoint(1500.0, 1000.0), Waypoint(-800.0, 1200.0)])
+    frames = []
+    while m.t_s < 1800.0 and not m.exhausted:
+        f = m.step()
+        if f is not None:
+            frames.append(f)
+        if m.t_s > 600.0 and m.energy_left_wh > m.battery.reserve_wh + 60.0:
+            m.energy_left_wh = m.battery.reserve_wh + 60.0  # the reserve is near: the energy RTL follows
+    return frames, m
+
+
+@pytest.mark.parametrize("cls,estimator", [(JSBSimFlight, "kalman"), (JSBSimFlight, "truth"),
+                                           (PointMassFlight, "kalman")])
+def test_the_compiled_tick_flies_the_python_ticks_flight_bit_for_bit(cls, estimator):
+    """The compiled tick (cosim.autopilot.step) decides nothing: with it and without it, the same seeded flight
+    through waypoint passes, the mission's end, an energy RTL and home gives the same frames to the last bit,
+    and the compiled step flies most of the ticks."""
+    python, m_py = _eventful_flight(cls, False, estimator)
+    compiled, m_c = _eventful_flight(cls, True, estimator)
+    assert m_py.steady_ticks == 0
+    assert m_c.end_reason == m_py.end_reason == "energy reserve: returned home"
+    assert {f.mode for f in compiled} >= {"AUTO", "LOITER", "RTL"}
+    assert sum(f.reached for f in compiled) == 5
+    assert len(compiled) == len(python) > 1000
+    assert compiled == python
+    assert m_c.energy_left_wh == m_py.energy_left_wh and m_c.commander.requests == m_py.commander.requests
+    assert m_c.steady_ticks > 0.6 * len(compiled) * m_c.ticks_per_frame

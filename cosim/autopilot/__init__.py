@@ -235,6 +235,25 @@ class Autopilot:
     def home_accept_m(self) -> float:
         return self.navigator.loiter_radius_m + _cmd.HOME_ACCEPT_MARGIN_M
 
+    def steady_setpoint(self) -> tuple[NavSetpoint, int, float, float] | None:
+        """What `update` flies while nothing changes: (setpoint, gate, gate radius, airspeed setpoint), from the
+        navigator's `steady`, or None when this tick may decide something (the climb-out, a mission just done,
+        a navigator state that moves). Records the setpoint and airspeed as `update` would."""
+        mode = self.commander.mode
+        if mode == _cmd.TAKEOFF:
+            return None
+        nav = self.navigator
+        st = nav.steady()
+        if st is None or (mode == _cmd.AUTO and nav.complete):
+            return None
+        wanted = nav.speed_mps
+        if mode == _cmd.RTL and self.rtl_airspeed_mps is not None:
+            wanted = self.rtl_airspeed_mps
+        v_sp = self.cruise_airspeed_mps if wanted is None else min(max(wanted, AIRSPEED_MIN_MPS), AIRSPEED_MAX_MPS)
+        self.setpoint = st[0]
+        self.airspeed_mps = v_sp
+        return st[0], st[1], st[2], float(v_sp)
+
     @property
     def crosstrack_m(self) -> float:
         """The last tick's cross-track error (m, > 0 right of the track; on a loiter, outside the circle)."""

@@ -114,6 +114,36 @@ class Navigator:
     def home_distance_m(self, pos_e: float, pos_n: float) -> float:
         return math.hypot(pos_e - self.home[0], pos_n - self.home[1])
 
+    def steady(self) -> tuple[NavSetpoint, int, float] | None:
+        """The setpoint `update` returns, unchanged and with no state change, for as long as the aircraft stays
+        outside a gate: (setpoint, gate, gate radius m), gate one of cosim.autopilot.step's GATE_LEG (farther than
+        the radius from the leg's waypoint and not past its line), GATE_HOME (an RTL track: farther than the
+        radius from home and not past it) or GATE_NONE (a circle: always). None when the next tick may change
+        something (a loiter waypoint being circled, a landing leg, an acceptance radius of its own, a speed
+        change still to take). The compiled tick (cosim.autopilot.step) flies on it while the gate holds."""
+        from cosim.autopilot.step import GATE_HOME, GATE_LEG, GATE_NONE
+
+        if self.rtl:
+            h = self.home
+            if self.loiter_centre is not None:
+                return self._loiter(h, self.altitude_m), GATE_NONE, 0.0
+            return (NavSetpoint("track", self.prev[0], self.prev[1], h[0], h[1], self.altitude_m), GATE_HOME,
+                    self.loiter_radius_m)
+        if self.complete:
+            if self.loiter_centre is None:
+                return None
+            alt = self._alt(self.waypoints[-1]) if self.waypoints else self.altitude_m
+            return self._loiter(self.loiter_centre, alt), GATE_NONE, 0.0
+        if self.loiter_until_s is not None:
+            return None
+        wp = self.waypoints[self.index]
+        speed = getattr(wp, "speed_mps", None)
+        if (speed is not None and self.speed_mps != float(speed)) or getattr(wp, "land", False) \
+                or wp.acceptance_m is not None:
+            return None
+        return (NavSetpoint("track", self.prev[0], self.prev[1], wp.east_m, wp.north_m, self._alt(wp)), GATE_LEG,
+                max(5.0, self.wp_radius_m))
+
     # -- per guidance tick -------------------------------------------------------------------------
     def _alt(self, wp) -> float:
         return self.altitude_m if wp is None or wp.alt_m is None else float(wp.alt_m)

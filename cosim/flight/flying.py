@@ -34,6 +34,7 @@ from cosim.autopilot import Autopilot, NavState
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot import control as _ctl
 from cosim.autopilot import estimator as _est
+from cosim.autopilot import step as _step
 from cosim.autopilot.guidance import TecsParams
 from cosim.autopilot.navigator import LOITER_RADIUS_M
 from cosim.flight import Frame
@@ -221,6 +222,15 @@ class FlyingModel(ABC):
         self.ditch_position: tuple[float, float] | None = None  # where an empty battery brought it down
         self.estimate: NavState = self._state  # what the autopilot flew on in the last tick
         self._pose = self._pose_of(self._state)
+        # the compiled tick (cosim.autopilot.step) for the ticks where nothing is decided; False: every tick
+        # runs through the Python objects (the same flight, bit for bit: tests/test_flight.py)
+        self.compiled_tick = True
+        self.steady_ticks = 0  # ticks the compiled step flew
+        self._steady_p = _step.new_params()
+        self._est_out = np.zeros(len(NavState._fields))
+        # the estimator's arrays the compiled tick takes, for the truth estimator (which has none; unused)
+        self._truth_args = (np.zeros(14), 0, np.zeros(3), np.zeros(4), np.zeros(6), np.zeros(3), np.zeros(3),
+                            np.zeros(2), np.zeros(6), np.zeros((6, 7)), (0.0, 0.0, 0.0))
 
     def launch_heading_deg(self, start: str, east_m: float, north_m: float) -> float:
         """Where the aircraft points at the start: a catapult launch faces into the wind at launch height, as
@@ -360,6 +370,75 @@ class FlyingModel(ABC):
         self.autopilot.rtl_airspeed_mps = ret.airspeed_mps
 
     # -- the tick -------------------------------------------------------------------------------------------
+    def _steady_setup(self) -> tuple[float, float] | None:
+        """Fill the compiled tick's parameters from the objects; None when no tick can be a steady one now.
+        Returns the altitude and airspeed setpoints the shapers are asked for."""
+        ap = self.autopilot
+        cmd, est = ap.commander, self.estimator
+        if (not self.compiled_tick or cmd.ended or cmd.battery_empty_s is not None or ap.motor_off
+                or self.roll_override_rad is not None or self.return_plan is None):
+            return None
+        kalman = isinstance(est, _est.GpsImuKalman)
+        if kalman and (not est._init or est._K_ss is None):
+            return None
+        if not kalman and not isinstance(est, _est.Truth):
+            return None
+        st = ap.steady_setpoint()
+        if st is None:
+            return None
+        sp, gate, gate_r, v_sp = st
+        ret = self.return_plan
+        p = self._steady_p
+        p[_step.S_LOITER] = sp.kind != "track"
+        p[_step.S_A_E], p[_step.S_A_N], p[_step.S_B_E], p[_step.S_B_N] = sp.prev_e, sp.prev_n, sp.next_e, sp.next_n
+        p[_step.S_RADIUS], p[_step.S_DIRECTION] = sp.radius_m, sp.direction
+        p[_step.S_GATE], p[_step.S_GATE_R] = gate, gate_r
+        p[_step.S_HOME_E], p[_step.S_HOME_N], p[_step.S_ACCEPT] = self.home[0], self.home[1], ap.home_accept_m
+        p[_step.S_RTL] = cmd.mode == _cmd.RTL
+        p[_step.S_RET_WH], p[_step.S_RET_M] = ret.energy_wh, ret.distance_m
+        p[_step.S_REACHABLE] = math.isfinite(ret.energy_wh)
+        p[_step.S_ENERGY_FS] = cmd.energy_failsafe
+        p[_step.S_RESERVE_WH], p[_step.S_MARGIN] = ap.battery.reserve_wh, self.reserve_margin
+        p[_step.S_AREA] = -1.0 if ap.area_half_size_m is None else ap.area_half_size_m
+        p[_step.S_KALMAN] = kalman
+        if kalman:
+            p[_step.S_NEXT_GPS_S], p[_step.S_FIX_DT_S] = est._next_gps_s, est._F_dt
+        p[_step.S_DT_S] = self.dt_tick_s
+        p[_step.S_T_END_S] = min(self._next_wind_s, self.max_flight_s)
+        p[_step.S_BANK_LIM] = ap.limits.bank_max_rad
+        return float(sp.alt_m), v_sp
+
+    def _steady_tick(self, s: NavState, setpoints: tuple[float, float]) -> bool:
+        """One tick through the compiled step if it is a steady one (True), else nothing done (False)."""
+        plant, ap, est = self.plant, self.autopilot, self.estimator
+        cmd = ap.commander
+        alt, wet, alpha, p_rate, finite = plant.health()
+        f0, f1, f2 = plant.imu()
+        h_ref, hdot_ff, _ = ap.alt_shaper.update(setpoints[0], s.t_s)  # (the Python tick repeats these: the
+        v_ref, vdot_ff, _ = ap.speed_shaper.update(setpoints[1], s.t_s)  # same target at the same time)
+        timers = cmd._timers
+        kalman = self._steady_p[_step.S_KALMAN] != 0.0
+        if kalman:
+            args = (est._z, est._zi, est._bias, est._sig_tick, est._x, est._u_prev, est._u_sum, est._acc,
+                    est.x_post, est._K_ss, est._sig_gps)
+        else:
+            args = self._truth_args
+        code, bank, pitch, thr, d, zi, fixed, accel_x = _step.steady_tick(
+            self._steady_p, ap._g, ap._guide_p, ap._tecs_arr, self._est_out, *args, self.energy_left_wh,
+            bool(timers.alpha_s or timers.roll_rate_s), alt, wet, alpha, p_rate, finite, f0, f1, f2, float(h_ref),
+            float(hdot_ff), float(v_ref), float(vdot_ff), *s)
+        if code != _step.STEADY_OK:
+            return False
+        cmd.t_s, cmd._home_km = s.t_s, d / 1000.0  # what the commander's failsafes record every tick
+        if kalman:
+            est._zi, est.accel_x_mps2 = zi, accel_x
+            if fixed:
+                est._next_gps_s += est.gps_period_s
+                self._steady_p[_step.S_NEXT_GPS_S] = est._next_gps_s
+        plant.apply(_ctl.AttitudeSetpoint(bank, pitch, thr), self.dt_tick_s, ap.limits)
+        self.steady_ticks += 1
+        return True
+
     def step(self) -> Frame | None:
         ap = self.autopilot
         cmd = ap.commander
@@ -372,32 +451,36 @@ class FlyingModel(ABC):
         plant, estimator = self.plant, self.estimator
         dt = self.dt_tick_s
         s = self._state
+        steady = self._steady_setup()
+        last_steady = False
         for _ in range(self.ticks_per_frame):
-            alt, wet, alpha, p_rate, finite = plant.health()
-            if cmd.health_of(alt, wet, alpha, p_rate, finite, dt) is not None:
-                self._ended(s)
-                return None
-            if s.t_s >= self._next_wind_s:
-                self._next_wind_s += self.wind_update_s
-                lat, lon = plant.latlon()
-                we, wn = self._wind(lat, lon, s.alt_m)
-                plant.set_wind(we, wn, lat, lon)
-                self._plan_return(lat, lon)
-            ap.failsafes(s, self.energy_left_wh, self.return_plan, self.reserve_margin)
-            if s.t_s >= self.max_flight_s and not cmd.ended:
-                cmd.fail(f"time limit: {self.max_flight_s / 3600.0:.1f} h of simulated flight",
-                         self.home_distance_m())
-            if cmd.ended:
-                self._ended(s)
-                return None
-            imu = plant.imu()
-            est = estimator.update(s, imu)
-            self.estimate = est
-            sp, r = ap.update(est, dt, getattr(estimator, "accel_x_mps2", imu[0]))
-            reached += r
-            if self.roll_override_rad is not None:
-                sp = sp._replace(roll_rad=self.roll_override_rad)
-            plant.apply(sp, dt, ap.limits)
+            last_steady = steady is not None and self._steady_tick(s, steady)
+            if not last_steady:
+                alt, wet, alpha, p_rate, finite = plant.health()
+                if cmd.health_of(alt, wet, alpha, p_rate, finite, dt) is not None:
+                    self._ended(s)
+                    return None
+                if s.t_s >= self._next_wind_s:
+                    self._next_wind_s += self.wind_update_s
+                    lat, lon = plant.latlon()
+                    we, wn = self._wind(lat, lon, s.alt_m)
+                    plant.set_wind(we, wn, lat, lon)
+                    self._plan_return(lat, lon)
+                ap.failsafes(s, self.energy_left_wh, self.return_plan, self.reserve_margin)
+                if s.t_s >= self.max_flight_s and not cmd.ended:
+                    cmd.fail(f"time limit: {self.max_flight_s / 3600.0:.1f} h of simulated flight",
+                             self.home_distance_m())
+                if cmd.ended:
+                    self._ended(s)
+                    return None
+                imu = plant.imu()
+                est = estimator.update(s, imu)
+                self.estimate = est
+                sp, r = ap.update(est, dt, getattr(estimator, "accel_x_mps2", imu[0]))
+                reached += r
+                if self.roll_override_rad is not None:
+                    sp = sp._replace(roll_rad=self.roll_override_rad)
+                plant.apply(sp, dt, ap.limits)
             p = 0.0 if ap.motor_off else plant.power_w()
             self.energy_left_wh = _energy.integrate_wh(self.energy_left_wh, 0.5 * (p + self._p_prev_w), dt)
             self._p_prev_w = p
@@ -407,6 +490,10 @@ class FlyingModel(ABC):
                 cmd.battery_exhausted(s.t_s)
             s = plant.state()
             self._state = s
+            if not last_steady or ap.motor_off:
+                steady = self._steady_setup()  # what the Python tick (or the empty battery) decided
+        if last_steady:
+            self.estimate = NavState(*self._est_out.tolist())
         prev = self._pose
         self._pose = self._pose_of(s)
         return self.frame(reached, self.footprint_fn(prev, self._pose))
