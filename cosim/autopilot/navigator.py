@@ -141,8 +141,16 @@ class Navigator:
         if (speed is not None and self.speed_mps != float(speed)) or getattr(wp, "land", False) \
                 or wp.acceptance_m is not None:
             return None
+        # the gate: an upper bound of the acceptance radius `update` works out near the waypoint (L1 can only
+        # shorten it), with a metre to spare; the last waypoint counts as a 90 deg turn
+        fraction = 1.0
+        if self.index + 1 < len(self.waypoints):
+            nxt = self.waypoints[self.index + 1]
+            a_in = math.atan2(wp.east_m - self.prev[0], wp.north_m - self.prev[1])
+            a_out = math.atan2(nxt.east_m - wp.east_m, nxt.north_m - wp.north_m)
+            fraction = min(1.0, abs((a_out - a_in + math.pi) % (2 * math.pi) - math.pi) / (0.5 * math.pi))
         return (NavSetpoint("track", self.prev[0], self.prev[1], wp.east_m, wp.north_m, self._alt(wp)), GATE_LEG,
-                max(5.0, self.wp_radius_m))
+                max(5.0, self.wp_radius_m * fraction) + 1.0)
 
     # -- per guidance tick -------------------------------------------------------------------------
     def _alt(self, wp) -> float:

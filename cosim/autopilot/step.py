@@ -20,7 +20,8 @@ recognises the ticks where nothing is to be decided and computes what the Python
     navigator  the setpoint `Autopilot.steady_setpoint` took from the navigator holds: on a leg, farther
                than the turn distance from its waypoint and not past the waypoint's line; on an RTL track,
                farther than the loiter radius from home and not past it; on a circle, always
-    estimator  estimator._imu_tick, and at a fix estimator._steady_fix with the frozen gain
+    estimator  estimator._imu_tick, and at a fix estimator._steady_fix with the frozen gain (before the gain
+               has converged, K is empty and a fix goes to the Python tick, which runs filterpy)
     guidance   guidance._guide (speed filter, L1, TECS)
 
 The tick's parameters come in one array (S_* indices) that `FlyingModel` fills from the objects once per
@@ -120,7 +121,7 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, zi, bias, sig, x, u_prev, u_sum, 
         fixed = t_s >= sp[S_NEXT_GPS_S] - 1e-9
         if fixed:
             t_fix = int(acc[1] + 1.0) * dt  # the fix interval in ticks, as GpsImuKalman._fix takes it
-            if t_fix != sp[S_FIX_DT_S] or i + 14 > z.shape[0]:
+            if K.shape[0] == 0 or t_fix != sp[S_FIX_DT_S] or i + 14 > z.shape[0]:
                 return no
     # -- a steady tick: from here on the state moves --------------------------------------------------------
     if kalman:

@@ -229,6 +229,7 @@ class FlyingModel(ABC):
         self._steady_p = _step.new_params()
         self._est_out = np.zeros(len(NavState._fields))
         # the estimator's arrays the compiled tick takes, for the truth estimator (which has none; unused)
+        self._no_gain = np.zeros((0, 7))
         self._truth_args = (np.zeros(14), 0, np.zeros(3), np.zeros(4), np.zeros(6), np.zeros(3), np.zeros(3),
                             np.zeros(2), np.zeros(6), np.zeros((6, 7)), (0.0, 0.0, 0.0))
 
@@ -379,7 +380,7 @@ class FlyingModel(ABC):
                 or self.roll_override_rad is not None or self.return_plan is None):
             return None
         kalman = isinstance(est, _est.GpsImuKalman)
-        if kalman and (not est._init or est._K_ss is None):
+        if kalman and not est._init:
             return None
         if not kalman and not isinstance(est, _est.Truth):
             return None
@@ -419,8 +420,9 @@ class FlyingModel(ABC):
         timers = cmd._timers
         kalman = self._steady_p[_step.S_KALMAN] != 0.0
         if kalman:
+            gain = est._K_ss if est._K_ss is not None else self._no_gain  # (none: a fix goes to the Python tick)
             args = (est._z, est._zi, est._bias, est._sig_tick, est._x, est._u_prev, est._u_sum, est._acc,
-                    est.x_post, est._K_ss, est._sig_gps)
+                    est.x_post, gain, est._sig_gps)
         else:
             args = self._truth_args
         code, bank, pitch, thr, d, zi, fixed, accel_x = _step.steady_tick(
