@@ -298,6 +298,10 @@ class FlyingModel(ABC):
         return _energy.time_left_s(self.energy_left_wh, self._energy_home_wh, self.battery, self.cruise_power_w,
                                    self.reserve_margin)
 
+    def latlon(self) -> tuple[float, float]:
+        """Where the aircraft is now, as the plant has it (JSBSim: its geodetic position)."""
+        return self.plant.latlon()
+
     def home_distance_m(self) -> float:
         s = self._state
         return math.hypot(s.east_m - self.home[0], s.north_m - self.home[1])

@@ -393,7 +393,10 @@ class MavlinkMissionLayer:
             self._send_telemetry(f)
 
     def _send_telemetry(self, f) -> None:
-        lat, lon = self._latlon.to_latlon(f.east_m, f.north_m)
+        pos = getattr(self.model, "latlon", None)  # a flying model's own position (JSBSim's), else the frame's
+        lat, lon = pos() if pos is not None else (math.nan, math.nan)
+        if not (math.isfinite(lat) and math.isfinite(lon)):
+            lat, lon = self._latlon.to_latlon(f.east_m, f.north_m)
         course = f.heading_rad if f.course_rad is None else f.course_rad  # the ground velocity, not the nose
         ve = f.groundspeed_mps * math.sin(course)
         vn = f.groundspeed_mps * math.cos(course)

@@ -317,18 +317,23 @@ class Vehicle:
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC, base,
                                            CUSTOM_MODES.get(self.mode, 10), status, 3)
 
-    def mission_current_msg(self):
+    def _mission_current_fields(self) -> tuple:
         n = len(self.lists[MISSION])
         state = M.MISSION_STATE_NO_MISSION if n == 0 else (
             M.MISSION_STATE_ACTIVE if self.mode == "AUTO" and self.current < n else
             M.MISSION_STATE_COMPLETE if self.current >= n else M.MISSION_STATE_PAUSED)
-        return M.MAVLink_mission_current_message(min(self.current, 65535), n, state, 1 if self.mode == "AUTO" else 0)
+        return min(self.current, 65535), n, state, 1 if self.mode == "AUTO" else 0
+
+    def mission_current_msg(self):
+        return M.MAVLink_mission_current_message(*self._mission_current_fields())
+
+    def _home_fields(self) -> tuple:
+        lat, lon, alt = self.home
+        return (int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), 0.0, 0.0, 0.0,
+                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.telemetry.t_s * 1e6))
 
     def _home_msg(self):
-        lat, lon, alt = self.home
-        return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-                                               0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                               int(self.telemetry.t_s * 1e6))
+        return M.MAVLink_home_position_message(*self._home_fields())
 
     def _version_msg(self):
         return M.MAVLink_autopilot_version_message(CAPABILITIES, (1 << 24) | (0 << 16), 0, 0, 0, [0] * 8, [0] * 8,
@@ -389,10 +394,10 @@ class Vehicle:
                              0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
                              [int(tel.voltage_v * 1000) & 0xFFFF] + [65535] * 9, -1, -1,
                              int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct)
-                self._send(self._home_msg(), TELEMETRY)
+                self._stream(M.MAVLink_home_position_message, TELEMETRY, *self._home_fields())
                 # the periodic MISSION_CURRENT is a stream too (a change of the current item goes to every
                 # peer at once, from set_current); the mission layer's own GCS needs neither
-                self._send(self.mission_current_msg(), TELEMETRY)
+                self._stream(M.MAVLink_mission_current_message, TELEMETRY, *self._mission_current_fields())
 
     def item_reached(self, seq: int) -> None:
         with self.lock:
