@@ -11,6 +11,10 @@ Each guidance tick (guidance_hz, 10 Hz as ArduPlane's navigation and TECS) runs,
     plant     holds the setpoint for one tick (JSBSim: physics_hz / guidance_hz steps; point mass: integrated)
     battery   trapezoid of the electrical power over the tick, never below zero; at zero the motor stops
 
+A tick where nothing is decided (most of them) runs the health, commander, estimator and autopilot steps above
+as one compiled call (cosim.autopilot.step, parameters from `_steady_setup`); any other tick runs through
+the Python objects, which make every decision. Both fly the same flight to the last bit (`compiled_tick`).
+
 A `Plant` is the physics only: its true state, the accelerometer's specific force, a health sample, the wind,
 one tick under a setpoint and the electrical power. `JSBSimPlant` (cosim.flight.jsbsim) and `PointMassPlant`
 (cosim.flight.pointmass) implement it; `FlyingModel` is everything else, once. A sensor frame is
