@@ -61,6 +61,9 @@ def gaussian_seed_bound(sweep_width_m: float, speed_mps: float, time_on_scene_s:
     return 1.0 - math.exp(-z_m2 / (2.0 * math.pi * sigma_m**2))
 
 
+CELL_KEY_LIMIT = 2 ** 30  # |cell index| below this: (i, j) packs into one int64, i * 2^31 + j
+
+
 def area_shares(east_m, north_m, cell_m: float) -> np.ndarray:
     """Each particle's share of area: cell_m^2 over the number of particles in its cell (square cells
     of side cell_m on the local frame). A particle without a finite position gets a whole cell."""
@@ -68,9 +71,15 @@ def area_shares(east_m, north_m, cell_m: float) -> np.ndarray:
     ok = np.isfinite(e) & np.isfinite(n)
     shares = np.full(e.shape, cell_m * cell_m)
     if ok.any():
-        i = np.floor(e[ok] / cell_m).astype(np.int64)
-        j = np.floor(n[ok] / cell_m).astype(np.int64)
-        _, inverse, counts = np.unique(np.stack([i, j]), axis=1, return_inverse=True, return_counts=True)
+        i = np.floor(e[ok] / cell_m)
+        j = np.floor(n[ok] / cell_m)
+        if max(float(np.abs(i).max()), float(np.abs(j).max())) < CELL_KEY_LIMIT:
+            # one integer per cell: a 1-D unique is 15x faster than the 2-D one over (i, j) column pairs
+            key = i.astype(np.int64) * (2 * CELL_KEY_LIMIT) + j.astype(np.int64)
+            _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+        else:  # cells beyond 2^30 of them from the origin (a particle at 10^11 m): the column pairs
+            _, inverse, counts = np.unique(np.stack([i.astype(np.int64), j.astype(np.int64)]), axis=1,
+                                           return_inverse=True, return_counts=True)
         shares[ok] = cell_m * cell_m / counts[inverse.ravel()]
     return shares
 

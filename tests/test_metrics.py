@@ -1,5 +1,6 @@
 """Metrics and the search-theory bound."""
 
+import collections
 import math
 
 import pytest
@@ -50,6 +51,28 @@ def test_area_shares_are_cell_area_over_cell_count():
     e = np.array([1.0, 2.0, 3.0, 150.0, -20.0, np.nan])
     n = np.array([1.0, 5.0, 99.0, 10.0, 10.0, 0.0])
     np.testing.assert_allclose(area_shares(e, n, 100.0), [1e4 / 3, 1e4 / 3, 1e4 / 3, 1e4, 1e4, 1e4])
+
+
+def test_area_shares_count_cells_alike_near_and_beyond_the_packed_key_range():
+    # neighbouring cells that a wrong packing of (i, j) into one integer would merge or split: the same
+    # column (i) with north indices -1 / 0, the same row across i -1 / 0, and cells at +-(2^30 - 1); then
+    # the same pattern 2 x 10^11 m out, past the packed key, where the column pairs are counted instead
+    rng = np.random.default_rng(5)
+    e = np.r_[rng.normal(0.0, 150.0, 4000), -50.0, 50.0, 99.9, -1.0]
+    n = np.r_[rng.normal(0.0, 150.0, 4000), -1.0, 1.0, -0.5, 0.5]
+    # pairs of cells (2k, 2^29) and (2k + 1, 2^29 - m): one key for both if (i, j) were packed as i * m + j, for
+    # every power of two and of ten m up to 2^30
+    for k, m in enumerate(sorted({2 ** p for p in range(31)} | {10 ** p for p in range(10)})):
+        e = np.r_[e, 2 * k * 100.0 + 50.0, (2 * k + 1) * 100.0 + 50.0]
+        n = np.r_[n, 2.0 ** 29 * 100.0 + 50.0, (2.0 ** 29 - m) * 100.0 + 50.0]
+    lim = 2.0 ** 30 - 1
+    for off_e, off_n in ((0.0, 0.0), (lim * 100.0, -lim * 100.0), (2e11, -2e11)):
+        ee, nn = e + off_e, n + off_n
+        i, j = np.floor(ee / 100.0), np.floor(nn / 100.0)
+        cells = list(zip(i.tolist(), j.tolist()))
+        count = collections.Counter(cells)
+        expected = [1e4 / count[c] for c in cells]
+        np.testing.assert_allclose(area_shares(ee, nn, 100.0), expected)
 
 
 def test_cloud_bound_is_the_optimum_of_its_linear_program():
