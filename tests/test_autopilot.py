@@ -272,3 +272,33 @@ def test_ruckig_altitude_step_stays_within_the_limits_and_arrives():
     assert sh.solves == 2 and -lim.rate_min - 1e-9 <= v1 < 0.0 and x1 < 130.0
     x2, v2, a2 = sh.update(120.0, 102.0)
     assert sh.solves == 3 and abs(a2) <= lim.acc_max + 1e-9
+
+
+def test_navigator_steady_setpoint_holds_outside_its_gate():
+    """Navigator.steady's promise, which the compiled tick flies on: outside the gate (and not past the
+    waypoint's line) `update` returns that very setpoint and reaches nothing, for any turn at the waypoint,
+    any L1 distance and positions all around it; inside the gate it may accept."""
+    import copy
+
+    from cosim.autopilot.navigator import GATE_LEG, Navigator, passed_line
+
+    rng = np.random.default_rng(8)
+    accepted_inside = 0
+    for _ in range(300):
+        nav = Navigator(100.0, wp_radius_m=float(rng.uniform(20.0, 150.0)))
+        wps = [Waypoint(float(rng.uniform(-500, 500)), float(rng.uniform(500, 1500))) for _ in range(3)]
+        nav.set_mission(wps, 0.0, 0.0)
+        sp, gate, gate_r = nav.steady()
+        assert gate == GATE_LEG and (sp.next_e, sp.next_n) == (wps[0].east_m, wps[0].north_m)
+        for _ in range(20):
+            r, b = float(rng.uniform(0.0, 1.5 * gate_r + 10.0)), float(rng.uniform(0.0, 2 * math.pi))
+            e, n = wps[0].east_m + r * math.sin(b), wps[0].north_m + r * math.cos(b)
+            probe = copy.deepcopy(nav)
+            out, reached = probe.update(e, n, 0.0, float(rng.uniform(30.0, 200.0)))
+            outside = math.hypot(e - wps[0].east_m, n - wps[0].north_m) > gate_r and not passed_line(
+                0.0, 0.0, wps[0].east_m, wps[0].north_m, e, n)
+            if outside:
+                assert reached == 0 and out == sp and probe.index == 0
+            elif reached:
+                accepted_inside += 1
+    assert accepted_inside > 100  # the gate is not so wide that nothing is ever accepted near it

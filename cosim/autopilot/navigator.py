@@ -38,6 +38,8 @@ LOITER_RADIUS_M = 80.0  # a 25 deg bank circle at 18 m/s is 71 m
 LOITER_ALT_TOL_M = 5.0  # NAV_LOITER_TO_ALT is done within this of its altitude
 LOITER_ON_CIRCLE = 0.25  # turns are counted once within this fraction of the radius of the circle
 LAND_FLARE_ALT_M = 3.0  # ArduPlane LAND_FLARE_ALT: the glide slope ends this high over the land point
+# what a steady setpoint holds on (`Navigator.steady`): nothing (a circle), the leg's waypoint, home (RTL track)
+GATE_NONE, GATE_LEG, GATE_HOME = 0, 1, 2
 
 
 class NavSetpoint(NamedTuple):
@@ -116,13 +118,11 @@ class Navigator:
 
     def steady(self) -> tuple[NavSetpoint, int, float] | None:
         """The setpoint `update` returns, unchanged and with no state change, for as long as the aircraft stays
-        outside a gate: (setpoint, gate, gate radius m), gate one of cosim.autopilot.step's GATE_LEG (farther than
+        outside a gate: (setpoint, gate, gate radius m), gate one of GATE_LEG (farther than
         the radius from the leg's waypoint and not past its line), GATE_HOME (an RTL track: farther than the
         radius from home and not past it) or GATE_NONE (a circle: always). None when the next tick may change
         something (a loiter waypoint being circled, a landing leg, an acceptance radius of its own, a speed
         change still to take). The compiled tick (cosim.autopilot.step) flies on it while the gate holds."""
-        from cosim.autopilot.step import GATE_HOME, GATE_LEG, GATE_NONE
-
         if self.rtl:
             h = self.home
             if self.loiter_centre is not None:

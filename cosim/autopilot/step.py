@@ -39,14 +39,13 @@ import numpy as np
 from cosim.autopilot.commander import ALPHA_MAX_RAD, ALPHA_MIN_RAD, ROLL_RATE_MAX_RPS
 from cosim.autopilot.estimator import _imu_tick, _steady_fix
 from cosim.autopilot.guidance import _guide
+from cosim.autopilot.navigator import GATE_HOME, GATE_LEG
 from cosim.jit import jit
 
 STEADY_OK, STEADY_NO = 0, 1
 NEAR_M = 1e-6  # a distance this close to a threshold goes to the Python tick
 NEAR_WH = 1e-9  # likewise an energy
 
-# what the navigator's setpoint holds on (S_GATE)
-GATE_NONE, GATE_LEG, GATE_HOME = 0, 1, 2
 # the steady tick's parameters (one float array; booleans as 0 / 1)
 (S_LOITER, S_A_E, S_A_N, S_B_E, S_B_N, S_RADIUS, S_DIRECTION, S_GATE, S_GATE_R, S_HOME_E, S_HOME_N, S_ACCEPT,
  S_RTL, S_RET_WH, S_RET_M, S_REACHABLE, S_ENERGY_FS, S_RESERVE_WH, S_MARGIN, S_AREA, S_KALMAN, S_NEXT_GPS_S,
@@ -148,4 +147,4 @@ def new_params() -> np.ndarray:
     return np.zeros(STEADY_SIZE)
 
 
-__all__ = ["GATE_HOME", "GATE_LEG", "GATE_NONE", "STEADY_NO", "STEADY_OK", "new_params", "steady_tick"]
+__all__ = ["STEADY_NO", "STEADY_OK", "new_params", "steady_tick"]
