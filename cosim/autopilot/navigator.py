@@ -33,6 +33,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from cosim.jit import jit
+
 WP_RADIUS_M = 90.0  # ArduPlane WP_RADIUS default
 LOITER_RADIUS_M = 80.0  # a 25 deg bank circle at 18 m/s is 71 m
 LOITER_ALT_TOL_M = 5.0  # NAV_LOITER_TO_ALT is done within this of its altitude
@@ -60,8 +62,10 @@ def turn_distance_m(wp_radius_m: float, l1_m: float, turn_angle_rad: float) -> f
     return d90 if a >= 0.5 * math.pi else d90 * a / (0.5 * math.pi)
 
 
+@jit()
 def passed_line(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n) -> bool:
-    """True once pos is beyond the line through wp perpendicular to the leg prev -> wp."""
+    """True once pos is beyond the line through wp perpendicular to the leg prev -> wp (compiled: the
+    compiled tick, cosim.autopilot.step, calls it too)."""
     le, ln = wp_e - prev_e, wp_n - prev_n
     if le * le + ln * ln < 1e-6:
         return False

@@ -39,7 +39,7 @@ import numpy as np
 from cosim.autopilot.commander import ALPHA_MAX_RAD, ALPHA_MIN_RAD, ROLL_RATE_MAX_RPS
 from cosim.autopilot.estimator import _imu_tick, _steady_fix
 from cosim.autopilot.guidance import _guide
-from cosim.autopilot.navigator import GATE_HOME, GATE_LEG
+from cosim.autopilot.navigator import GATE_HOME, GATE_LEG, passed_line
 from cosim.jit import jit
 
 STEADY_OK, STEADY_NO = 0, 1
@@ -51,15 +51,6 @@ NEAR_WH = 1e-9  # likewise an energy
  S_RTL, S_RET_WH, S_RET_M, S_REACHABLE, S_ENERGY_FS, S_RESERVE_WH, S_MARGIN, S_AREA, S_KALMAN, S_NEXT_GPS_S,
  S_FIX_DT_S, S_DT_S, S_T_END_S, S_BANK_LIM) = range(26)
 STEADY_SIZE = 26
-
-
-@jit()
-def _passed(a_e, a_n, b_e, b_n, pos_e, pos_n):
-    """navigator.passed_line: pos beyond the line through b perpendicular to a -> b."""
-    le, ln = b_e - a_e, b_n - a_n
-    if le * le + ln * ln < 1e-6:
-        return False
-    return (pos_e - b_e) * le + (pos_n - b_n) * ln > 0.0
 
 
 @jit()
@@ -103,11 +94,11 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, zi, bias, sig, x, u_prev, u_sum, 
     gate = sp[S_GATE]
     a_e, a_n, b_e, b_n = sp[S_A_E], sp[S_A_N], sp[S_B_E], sp[S_B_N]
     if gate == GATE_LEG:
-        if math.hypot(pos_e - b_e, pos_n - b_n) <= sp[S_GATE_R] + NEAR_M or _passed(a_e, a_n, b_e, b_n, pos_e,
-                                                                                    pos_n):
+        near = math.hypot(pos_e - b_e, pos_n - b_n) <= sp[S_GATE_R] + NEAR_M
+        if near or passed_line(a_e, a_n, b_e, b_n, pos_e, pos_n):
             return no
     elif gate == GATE_HOME:
-        if d < sp[S_GATE_R] + NEAR_M or _passed(a_e, a_n, home_e, home_n, pos_e, pos_n):
+        if d < sp[S_GATE_R] + NEAR_M or passed_line(a_e, a_n, home_e, home_n, pos_e, pos_n):
             return no
     dt = sp[S_DT_S]
     kalman = sp[S_KALMAN] != 0.0
