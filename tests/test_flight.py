@@ -381,11 +381,13 @@ def test_calm_air_and_an_air_start_keep_the_default_heading():
     assert calm.start_heading_deg == 0.0 and air.start_heading_deg == 0.0
 
 
-def _eventful_flight(cls, compiled: bool, estimator: str):
+def _eventful_flight(cls, compiled: bool, estimator: str, start: str = "air"):
     """Legs with turns and a pass-through, the end of the mission (LOITER), an energy RTL and the return home,
-    in wind and turbulence; returns every frame and the model."""
+    in wind and turbulence (from the air, or a catapult launch and climb-out); returns every frame and the
+    model."""
     kw = dict(forcing=wind_at_100m(7.0, -4.0), turbulence="moderate" if cls is JSBSimFlight else "off",
-              rng=np.random.default_rng(11), estimator=estimator, endurance_s=3600.0, area_half_size_m=20_000.0)
+              rng=np.random.default_rng(11), estimator=estimator, endurance_s=3600.0, area_half_size_m=20_000.0,
+              start=start)
     m = jsb(**kw) if cls is JSBSimFlight else PointMassFlight(FRAME, T0, footprint_fn=square_footprint(100.0),
                                                               airspeed_mps=V, altitude_m=H, **kw)
     m.compiled_tick = compiled
@@ -401,17 +403,18 @@ def _eventful_flight(cls, compiled: bool, estimator: str):
     return frames, m
 
 
-@pytest.mark.parametrize("cls,estimator", [(JSBSimFlight, "kalman"), (JSBSimFlight, "truth"),
-                                           (PointMassFlight, "kalman")])
-def test_the_compiled_tick_flies_the_python_ticks_flight_bit_for_bit(cls, estimator):
+@pytest.mark.parametrize("cls,estimator,start", [(JSBSimFlight, "kalman", "air"), (JSBSimFlight, "truth", "air"),
+                                                 (PointMassFlight, "kalman", "air"),
+                                                 (JSBSimFlight, "kalman", "takeoff")])
+def test_the_compiled_tick_flies_the_python_ticks_flight_bit_for_bit(cls, estimator, start):
     """The compiled tick (cosim.autopilot.step) decides nothing: with it and without it, the same seeded flight
     through waypoint passes, the mission's end, an energy RTL and home gives the same frames to the last bit,
     and the compiled step flies most of the ticks."""
-    python, m_py = _eventful_flight(cls, False, estimator)
-    compiled, m_c = _eventful_flight(cls, True, estimator)
+    python, m_py = _eventful_flight(cls, False, estimator, start)
+    compiled, m_c = _eventful_flight(cls, True, estimator, start)
     assert m_py.steady_ticks == 0
     assert m_c.end_reason == m_py.end_reason == "energy reserve: returned home"
-    assert {f.mode for f in compiled} >= {"AUTO", "LOITER", "RTL"}
+    assert {f.mode for f in compiled} >= {"AUTO", "LOITER", "RTL"} | ({"TAKEOFF"} if start == "takeoff" else set())
     assert sum(f.reached for f in compiled) == 5
     assert len(compiled) == len(python) > 1000
     assert compiled == python
