@@ -54,7 +54,7 @@ STEADY_SIZE = 26
 
 
 @jit()
-def steady_tick(sp, g, gp, tecs_p, est_out, z, zi, bias, sig, x, u_prev, u_sum, acc, x_post, K, sig_gps,
+def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc, x_post, K, sig_gps, zi,
                 energy_left_wh, timers_running, h_alt, wet, alpha, p_rate, finite, f0, f1, f2, h_ref, hdot_ff,
                 v_ref, vdot_ff, t_s, pos_e, pos_n, alt_m, vel_e, vel_n, climb_mps, v_air, roll, pitch, yaw):
     """One guidance tick if it is a steady one (see the module docstring), else STEADY_NO with nothing changed.

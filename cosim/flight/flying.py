@@ -234,7 +234,7 @@ class FlyingModel(ABC):
         self._est_out = np.zeros(len(NavState._fields))
         # the estimator's arrays the compiled tick takes, for the truth estimator (which has none; unused)
         self._no_gain = np.zeros((0, 7))
-        self._truth_args = (np.zeros(14), 0, np.zeros(3), np.zeros(4), np.zeros(6), np.zeros(3), np.zeros(3),
+        self._truth_args = (np.zeros(14), np.zeros(3), np.zeros(4), np.zeros(6), np.zeros(3), np.zeros(3),
                             np.zeros(2), np.zeros(6), np.zeros((6, 7)), (0.0, 0.0, 0.0))
 
     def launch_heading_deg(self, start: str, east_m: float, north_m: float) -> float:
@@ -412,6 +412,14 @@ class FlyingModel(ABC):
         p[_step.S_KALMAN] = kalman
         if kalman:
             p[_step.S_NEXT_GPS_S], p[_step.S_FIX_DT_S] = est._next_gps_s, est._F_dt
+            gain = est._K_ss if est._K_ss is not None else self._no_gain  # (none: a fix goes to the Python tick)
+            # (the noise block and the gain change only in a Python tick, after which this runs again)
+            est_arrays = (est._z, est._bias, est._sig_tick, est._x, est._u_prev, est._u_sum, est._acc, est.x_post,
+                          gain, est._sig_gps)
+        else:
+            est_arrays = self._truth_args
+        self._steady_kalman = kalman
+        self._steady_arrays = (p, ap._g, ap._guide_p, ap._tecs_arr, self._est_out) + est_arrays
         p[_step.S_DT_S] = self.dt_tick_s
         p[_step.S_T_END_S] = min(self._next_wind_s, self.max_flight_s)
         p[_step.S_BANK_LIM] = ap.limits.bank_max_rad
@@ -426,15 +434,9 @@ class FlyingModel(ABC):
         h_ref, hdot_ff, _ = ap.alt_shaper.update(setpoints[0], s.t_s)  # (the Python tick repeats these: the
         v_ref, vdot_ff, _ = ap.speed_shaper.update(setpoints[1], s.t_s)  # same target at the same time)
         timers = cmd._timers
-        kalman = self._steady_p[_step.S_KALMAN] != 0.0
-        if kalman:
-            gain = est._K_ss if est._K_ss is not None else self._no_gain  # (none: a fix goes to the Python tick)
-            args = (est._z, est._zi, est._bias, est._sig_tick, est._x, est._u_prev, est._u_sum, est._acc,
-                    est.x_post, gain, est._sig_gps)
-        else:
-            args = self._truth_args
+        kalman = self._steady_kalman
         code, bank, pitch, thr, d, zi, fixed, accel_x = _step.steady_tick(
-            self._steady_p, ap._g, ap._guide_p, ap._tecs_arr, self._est_out, *args, self.energy_left_wh,
+            *self._steady_arrays, est._zi if kalman else 0, self.energy_left_wh,
             bool(timers.alpha_s or timers.roll_rate_s), alt, wet, alpha, p_rate, finite, f0, f1, f2, float(h_ref),
             float(hdot_ff), float(v_ref), float(vdot_ff), *s)
         if code != _step.STEADY_OK:
