@@ -50,7 +50,7 @@ Owns the lattice, its branch and bound, target switching and the planner's state
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -63,7 +63,11 @@ from planners.bnb import eta_square_binned
 from planners.common import fly_home, intercept, waypoint
 
 LATTICE_FRACTIONS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # heading changes per step, times D
-MAX_FLYING_TURN_RAD = 1.0  # per step: arcs of up to 57 deg keep the mid/end polyline filletable at R
+# Per step. The mid/end waypoints of an arc of radius r turning d are a polyline inscribed in it, turning d / 2
+# at each vertex, which a fixed wing can fillet at r cos(d / 4): with r >= turn_margin R (1.15 R by default)
+# that is >= R up to d = 4 acos(1 / 1.15) = 2.06 rad. (It was 1.0 rad until the turns' camera sweep was
+# scored: tighter turns then pay, docs/campaigns/planners.md.)
+MAX_FLYING_TURN_RAD = 2.0
 COVER_EFFICIENCY = 0.8  # of a step's cells a real path sees new (overlap at turns, cells already searched)
 ALLOCATION_SPLITS = 65  # stay times tried in the allocation between targets
 EARLY_WEIGHT = 0.05  # weight of what an allocation finds in the first quarter of the time left
@@ -123,6 +127,61 @@ def _step_tables(deltas: np.ndarray, step_m: float, grid_mode: bool) -> np.ndarr
     return out
 
 
+G0_MPS2 = 9.80665
+
+
+def step_samples(delta: float, step_m: float, cell_m: float, camera: tuple[float, float, float] | None = None
+                 ) -> np.ndarray:
+    """The points a flying step observes, for heading north from the origin: rows (east, north, time fraction).
+
+    Without a camera model (None: a nadir footprint one cell wide) the step's mid and end points, as the
+    lattice always took them. With `camera = (altitude_m, half_fov_rad, airspeed_mps)` a strapdown camera:
+    the step is an arc of radius r = step / |delta| flown at the bank phi = atan(v^2 / (g r)), so the camera
+    looks across from alt tan(phi - a) to alt tan(phi + a) outside the turn (a the half field of view).
+    That span is cut into bins at most a cell wide, and each bin's centre is sampled at fractions along the
+    arc spaced at most half a cell on the outermost bin's track (its length step + |delta| * offset). A
+    straight step gives the mid and end points, as without a camera.
+    """
+    ad = abs(delta)
+    if camera is None or ad < 1e-9:
+        fractions, offsets = (0.5, 1.0), (0.0,)
+    else:
+        alt, half_fov, v = camera
+        bank = math.atan(v * v * ad / (G0_MPS2 * step_m))
+        lo, hi = alt * math.tan(bank - half_fov), alt * math.tan(min(bank + half_fov, 1.5))
+        n_lat = max(1, math.ceil((hi - lo) / cell_m - 1e-9))
+        offsets = tuple(lo + (q + 0.5) * (hi - lo) / n_lat for q in range(n_lat))
+        far = max(abs(o) for o in offsets)
+        n_f = max(2, math.ceil((step_m + ad * far) / (0.5 * cell_m) - 1e-9))
+        fractions = tuple((q + 1) / n_f for q in range(n_f))
+    out = []
+    for f in fractions:
+        a = f * delta  # heading change so far; the point lies a chord along half of it
+        chord = f * step_m if ad < 1e-9 else 2.0 * (step_m / ad) * math.sin(0.5 * abs(a))
+        pe, pn = chord * math.sin(0.5 * a), chord * math.cos(0.5 * a)
+        # outward: left of the heading in a right (clockwise, delta > 0) turn, right of it in a left turn
+        sign = -1.0 if delta > 0 else 1.0
+        for o in offsets:
+            out.append((pe + sign * o * math.cos(a), pn - sign * o * math.sin(a), f))
+    return np.array(out, dtype=np.float64)
+
+
+def _sample_tables(deltas: np.ndarray, step_m: float, cell_m: float, camera) -> tuple[np.ndarray, np.ndarray]:
+    """Every heading change's `step_samples`, padded: (samples [k, q, (east, north, fraction)], counts [k])."""
+    rows = [step_samples(float(d), step_m, cell_m, camera) for d in deltas]
+    width = max(len(r) for r in rows)
+    samp = np.zeros((len(rows), width, 3))
+    for k, r in enumerate(rows):
+        samp[k, :len(r)] = r
+    return samp, np.array([len(r) for r in rows], dtype=np.int64)
+
+
+def _sample_world(x: float, y: float, h: float, row) -> tuple[float, float]:
+    """A sample row of heading north moved to (x, y) and turned to heading h (as the kernel does)."""
+    s, c = math.sin(h), math.cos(h)
+    return x + row[0] * c + row[1] * s, y - row[0] * s + row[1] * c
+
+
 _GRID_DI = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)  # heading index k: bearing k * 45 deg
 _GRID_DJ = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
 
@@ -155,8 +214,47 @@ def _fast_cell(ny, nx, e0, n0, inv_cell, x, y):
     return int(fj) * nx + int(fi)
 
 
+@jit(nogil=True, inline="always")
+def _observe(m, visits, marked, d, samp, nsamp, k, grid_mode, ny, nx, e0, n0, inv_cell, x, y, s, c, t0, t2, x2, y2,
+             ve, vn, t_rep):
+    """Mark the cells step k's samples see (row d of `marked`) and return the new mass they add.
+
+    Grid: the end cell. Flying: samp[k, q] = (east, north, time fraction) of sample q for heading north from
+    the origin, rotated to heading h (sin h = s, cos h = c) and moved to (x, y). Each sample is looked up at
+    its position minus the drift (ve, vn) * (time - t_rep); a cell counts once along the whole path.
+    """
+    gain = 0.0
+    if grid_mode:
+        ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
+        marked[d, 0] = ce
+        if ce >= 0:
+            if visits[ce] == 0:
+                gain += m[ce]
+            visits[ce] += 1
+        return gain
+    for q in range(nsamp[k]):
+        ex, nx_, f = samp[k, q, 0], samp[k, q, 1], samp[k, q, 2]
+        tq = t0 + f * (t2 - t0)
+        cq = _fast_cell(ny, nx, e0, n0, inv_cell, x + ex * c + nx_ * s - ve * (tq - t_rep),
+                        y - ex * s + nx_ * c - vn * (tq - t_rep))
+        marked[d, q] = cq
+        if cq >= 0:
+            if visits[cq] == 0:
+                gain += m[cq]
+            visits[cq] += 1
+    return gain
+
+
+@jit(nogil=True, inline="always")
+def _unmark(visits, marked, d):
+    for q in range(marked.shape[1]):
+        if marked[d, q] >= 0:
+            visits[marked[d, q]] -= 1
+        marked[d, q] = -1
+
+
 @jit(nogil=True)
-def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, speed, grid_mode, horizon,
+def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, samp, nsamp, step_m, speed, grid_mode, horizon,
                  node_cap, ve, vn, t_rep):
     """Depth-first branch and bound over heading sequences; see the module docstring.
 
@@ -167,7 +265,7 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
     inv_cell = 1.0 / cell_m
     m = mass.ravel()
     nd = tab.shape[0]
-    spp = 1 if grid_mode else 2
+    spp = 1 if grid_mode else samp.shape[1]  # most samples a step takes
     desc = np.sort(m)[::-1]
     S = np.zeros(horizon * spp + 1)
     for k in range(1, horizon * spp + 1):
@@ -181,7 +279,8 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
     H = np.zeros(horizon + 1)
     T = np.zeros(horizon + 1)
     G = np.zeros(horizon + 1)
-    marked = np.full((horizon + 1, 2), -1, np.int64)
+    marked = np.full((horizon + 1, spp), -1, np.int64)
+    probe = np.full((1, spp), -1, np.int64)
     nxt = np.zeros(horizon + 1, np.int64)
     cur = np.zeros(horizon, np.int64)
     best_choices = np.zeros(horizon, np.int64)
@@ -197,46 +296,23 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
             x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, k, X[d], Y[d], SH[d], CH[d], H[d], step_m,
                                                             grid_mode, cell_m)
             t2 = T[d] + length / speed
-            gain = 0.0
-            ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
-            cm = -1
-            if not grid_mode:
-                tm = T[d] + 0.5 * length / speed
-                cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
-            if cm >= 0 and visits[cm] == 0:
-                gain += m[cm]
-            if ce >= 0 and visits[ce] == 0 and ce != cm:
-                gain += m[ce]
+            gain = _observe(m, visits, probe, 0, samp, nsamp, k, grid_mode, ny, nx, e0, n0, inv_cell, X[d], Y[d],
+                            SH[d], CH[d], T[d], t2, x2, y2, ve, vn, t_rep)
+            _unmark(visits, probe, 0)
             rate = gain / (length / speed)
             if rate > pick_gain:
                 pick, pick_gain = k, rate
         x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, pick, X[d], Y[d], SH[d], CH[d], H[d], step_m,
                                                         grid_mode, cell_m)
         T[d + 1] = T[d] + length / speed
+        G[d + 1] = G[d] + _observe(m, visits, marked, d + 1, samp, nsamp, pick, grid_mode, ny, nx, e0, n0, inv_cell,
+                                   X[d], Y[d], SH[d], CH[d], T[d], T[d + 1], x2, y2, ve, vn, t_rep)
         X[d + 1], Y[d + 1], SH[d + 1], CH[d + 1], H[d + 1] = x2, y2, s2, c2, h2
-        G[d + 1] = G[d]
-        if not grid_mode:
-            tm = T[d] + 0.5 * length / speed
-            cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
-            marked[d + 1, 1] = cm
-            if cm >= 0:
-                if visits[cm] == 0:
-                    G[d + 1] += m[cm]
-                visits[cm] += 1
-        ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (T[d + 1] - t_rep), y2 - vn * (T[d + 1] - t_rep))
-        marked[d + 1, 0] = ce
-        if ce >= 0:
-            if visits[ce] == 0:
-                G[d + 1] += m[ce]
-            visits[ce] += 1
         cur[d] = pick
     best = G[horizon] / T[horizon]
     best_choices[:] = cur
     for d in range(horizon, 0, -1):
-        for s in range(2):
-            if marked[d, s] >= 0:
-                visits[marked[d, s]] -= 1
-            marked[d, s] = -1
+        _unmark(visits, marked, d)
 
     expansions, capped, d = 0, False, 0
     nxt[0] = 0
@@ -249,10 +325,7 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
         if d == horizon or nxt[d] >= nd:
             if d == 0:
                 break
-            for s in range(2):
-                if marked[d, s] >= 0:
-                    visits[marked[d, s]] -= 1
-                marked[d, s] = -1
+            _unmark(visits, marked, d)
             d -= 1
             continue
         if nxt[d] == 0:
@@ -265,31 +338,16 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
         x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, k, X[d], Y[d], SH[d], CH[d], H[d], step_m, grid_mode,
                                                         cell_m)
         t2 = T[d] + length / speed
-        g2 = G[d]
-        if not grid_mode:
-            tm = T[d] + 0.5 * length / speed
-            cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
-            marked[d + 1, 1] = cm
-            if cm >= 0:
-                if visits[cm] == 0:
-                    g2 += m[cm]
-                visits[cm] += 1
+        g2 = G[d] + _observe(m, visits, marked, d + 1, samp, nsamp, k, grid_mode, ny, nx, e0, n0, inv_cell, X[d],
+                             Y[d], SH[d], CH[d], T[d], t2, x2, y2, ve, vn, t_rep)
         ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
-        marked[d + 1, 0] = ce
-        if ce >= 0:
-            if visits[ce] == 0:
-                g2 += m[ce]
-            visits[ce] += 1
         r = horizon - d - 1
         rest = S[r * spp]
         if ce >= 0 and reach_bound[r, ce] < rest:
             rest = reach_bound[r, ce]
         bound = (g2 + rest) / (t2 + r * dt_min)
         if bound <= best:
-            for s in range(2):
-                if marked[d + 1, s] >= 0:
-                    visits[marked[d + 1, s]] -= 1
-                marked[d + 1, s] = -1
+            _unmark(visits, marked, d + 1)
             continue
         X[d + 1], Y[d + 1], SH[d + 1], CH[d + 1], H[d + 1], T[d + 1], G[d + 1] = x2, y2, s2, c2, h2, t2, g2
         cur[d] = k
@@ -337,19 +395,21 @@ def _reach_bounds(mass, halves, spp):
 
 
 def reach_bounds(mass: np.ndarray, cell_m: float, step_m: float, speed_mps: float, grid_mode: bool, horizon: int,
-                 drift_mps: tuple[float, float]) -> np.ndarray:
+                 drift_mps: tuple[float, float], samples_per_step: int = 2, offset_m: float = 0.0) -> np.ndarray:
     """B[r, c]: most mass r more steps can add from a node whose end sample is in cell c.
 
     The samples of the q-th step from there lie within q steps (plus the drift over q steps, plus a cell for
-    where in its cell the node is) of it, so each adds at most the heaviest cell of that box:
-    B[r] = samples per step * sum over q = 1..r of the box maximum of half-width w_q cells. Admissible; the
-    kernel uses the smaller of this and the r heaviest cells of the window.
+    where in its cell the node is, plus `offset_m`, the farthest a flying step's sample lies from its arc) of
+    it, so each adds at most the heaviest cell of that box: B[r] = samples per step * sum over q = 1..r of the
+    box maximum of half-width w_q cells. Admissible; the kernel uses the smaller of this and the r heaviest
+    cells of the window.
     """
     drift = math.hypot(*drift_mps) * step_m / speed_mps
     halves = np.zeros(horizon + 1, np.int64)
     for q in range(1, horizon + 1):
-        halves[q] = (q if grid_mode else math.ceil(q * step_m / cell_m)) + math.ceil(q * drift / cell_m) + 1
-    return _reach_bounds(np.ascontiguousarray(mass, dtype=np.float64), halves, 1 if grid_mode else 2)
+        halves[q] = ((q if grid_mode else math.ceil((q * step_m + offset_m) / cell_m)) + math.ceil(q * drift / cell_m)
+                     + 1)
+    return _reach_bounds(np.ascontiguousarray(mass, dtype=np.float64), halves, 1 if grid_mode else samples_per_step)
 
 
 def frontier_weighted(mass: np.ndarray, bonus: float, depleted: float = 0.25) -> np.ndarray:
@@ -371,20 +431,31 @@ def frontier_weighted(mass: np.ndarray, bonus: float, depleted: float = 0.25) ->
 
 def lattice_search(mass: np.ndarray, origin_m: tuple[float, float], cell_m: float, start: tuple[float, float, float],
                    deltas: np.ndarray, step_m: float, speed_mps: float, grid_mode: bool, horizon: int,
-                   node_cap: int, drift_mps: tuple[float, float] = (0.0, 0.0), t_rep_s: float = 0.0):
-    """Best heading sequence: (choice indices, rate in mass per second, expansions, capped)."""
+                   node_cap: int, drift_mps: tuple[float, float] = (0.0, 0.0), t_rep_s: float = 0.0,
+                   camera: tuple[float, float, float] | None = None):
+    """Best heading sequence: (choice indices, rate in mass per second, expansions, capped).
+
+    `camera` (flying only): (altitude_m, half_fov_rad, airspeed_mps) of a strapdown camera whose banked
+    footprint the steps observe (`step_samples`); None: the mid and end points of each step.
+    """
     mass = np.ascontiguousarray(mass, dtype=np.float64)
+    deltas = np.asarray(deltas, dtype=np.float64)
+    samp, nsamp = _sample_tables(deltas, float(step_m), float(cell_m), None if grid_mode else camera)
+    # q steps on, a sample lies within (q - 1) steps plus its own distance from its step's start
+    offset = float(max(np.hypot(samp[k, :nsamp[k], 0], samp[k, :nsamp[k], 1]).max() for k in range(len(deltas))))
+    offset -= float(step_m)
     choices, rate, expansions, capped = _lattice_bnb(
-        mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps), float(origin_m[0]),
-        float(origin_m[1]), float(cell_m), float(start[0]), float(start[1]), float(start[2]),
-        _step_tables(np.asarray(deltas, dtype=np.float64), float(step_m), bool(grid_mode)), float(step_m),
+        mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps, samp.shape[1],
+                           max(offset, 0.0)),
+        float(origin_m[0]), float(origin_m[1]), float(cell_m), float(start[0]), float(start[1]), float(start[2]),
+        _step_tables(deltas, float(step_m), bool(grid_mode)), samp, nsamp, float(step_m),
         float(speed_mps), bool(grid_mode), int(horizon), int(node_cap), float(drift_mps[0]), float(drift_mps[1]),
         float(t_rep_s))
     return [int(c) for c in choices], float(rate), int(expansions), bool(capped)
 
 
 def path_rate(mass, origin_m, cell_m, start, deltas, choices, step_m, speed_mps, grid_mode,
-              drift_mps=(0.0, 0.0), t_rep_s=0.0) -> float:
+              drift_mps=(0.0, 0.0), t_rep_s=0.0, camera=None) -> float:
     """The objective of one heading sequence, computed plainly (the oracle of the tests)."""
     x, y, h = start
     seen = set()
@@ -393,9 +464,11 @@ def path_rate(mass, origin_m, cell_m, start, deltas, choices, step_m, speed_mps,
     t = got = 0.0
     for k in choices:
         x2, y2, h2, length, xm, ym = step_arc(x, y, h, float(deltas[k]), step_m, grid_mode, cell_m)
-        samples = [(xm, ym, t + 0.5 * length / speed_mps)] if not grid_mode else []
-        t += length / speed_mps
-        samples.append((x2, y2, t))
+        dt = length / speed_mps
+        samples = ([(x2, y2, t + dt)] if grid_mode else
+                   [(*_sample_world(x, y, h, row), t + row[2] * dt)
+                    for row in step_samples(float(deltas[k]), step_m, cell_m, camera)])
+        t += dt
         for sx, sy, st in samples:
             c = _cell(mass.shape, origin_m[0], origin_m[1], cell_m, sx - drift_mps[0] * (st - t_rep_s),
                       sy - drift_mps[1] * (st - t_rep_s))
@@ -404,6 +477,54 @@ def path_rate(mass, origin_m, cell_m, start, deltas, choices, step_m, speed_mps,
                 seen.add(c)
         x, y, h = x2, y2, h2
     return got / t
+
+
+def leg_time_s(de_m: float, dn_m: float, airspeed_mps: float, wind_mps: tuple[float, float] = (0.0, 0.0)) -> float:
+    """Time to fly (de, dn) over the ground in a steady wind: the air vector v_a u_a + w points along the leg,
+    so the groundspeed is w.u + sqrt(v_a^2 - (w x u)^2), u the leg's unit vector. A leg the wind forbids (a
+    headwind at or above the airspeed) is flown at a tenth of the airspeed."""
+    dist = math.hypot(de_m, dn_m)
+    if dist == 0.0:
+        return 0.0
+    ue, un = de_m / dist, dn_m / dist
+    along = wind_mps[0] * ue + wind_mps[1] * un
+    cross = wind_mps[0] * un - wind_mps[1] * ue
+    ground = along + math.sqrt(max(airspeed_mps**2 - cross**2, 0.0))
+    return dist / max(ground, 0.1 * airspeed_mps)
+
+
+class WindEstimate:
+    """The wind from what the planner sees: between two plans on one nose heading (within STRAIGHT_RAD)
+    the ground displacement less the air displacement (airspeed along the heading) over the time between.
+
+    Each such pair is one sample; the estimate is their running mean with the newest weighted at least
+    WIND_GAIN (the wind drifts slowly). Zero until a sample (and always on the grid model, where there is
+    no wind).
+    """
+
+    STRAIGHT_RAD = 0.05
+    WIND_GAIN = 0.2
+
+    def __init__(self):
+        self.wind_mps = (0.0, 0.0)
+        self.samples = 0
+        self._last: tuple[float, float, float, float, float] | None = None
+
+    def update(self, t_s: float, east_m: float, north_m: float, heading_rad: float, airspeed_mps: float) -> None:
+        last, self._last = self._last, (t_s, east_m, north_m, heading_rad, airspeed_mps)
+        if last is None:
+            return
+        dt = t_s - last[0]
+        turn = abs((heading_rad - last[3] + math.pi) % (2.0 * math.pi) - math.pi)
+        if not (5.0 <= dt <= 300.0) or turn > self.STRAIGHT_RAD:
+            return
+        h = last[3] + 0.5 * ((heading_rad - last[3] + math.pi) % (2.0 * math.pi) - math.pi)
+        a = 0.5 * (airspeed_mps + last[4])
+        we = (east_m - last[1]) / dt - a * math.sin(h)
+        wn = (north_m - last[2]) / dt - a * math.cos(h)
+        self.samples += 1
+        g = max(1.0 / self.samples, self.WIND_GAIN)
+        self.wind_mps = (self.wind_mps[0] + g * (we - self.wind_mps[0]), self.wind_mps[1] + g * (wn - self.wind_mps[1]))
 
 
 class PosRateOptions(Options):
@@ -422,6 +543,14 @@ class PosRateOptions(Options):
                                                   "given it is not found yet (its remaining weight scaled to 1)")
     adaptive: bool = Field(True, description="value a schedule knowing that a find at the first target sends the "
                                              "aircraft to the next at once")
+    camera: Literal["strapdown", "nadir"] = Field(
+        "strapdown", description="flying models: score what a strapdown camera sees from the bank of each step "
+                                 "(its footprint swings outside the turn), or a nadir footprint one cell wide")
+    bank_deg: float | None = Field(None, ge=10.0, le=45.0,
+                                   description="bank of the tightest planned turn (default: the flight model's "
+                                               "planning radius)")
+    wind_aware: bool = Field(True, description="flying models: time transits and the allocation's legs at the "
+                                               "groundspeed of the wind estimated from the flown track")
     retarget_s: float = Field(60.0, ge=0.0, description="the target choice stands this long (unless a target "
                                                         "is found); the other targets are not scored in between")
     transit_replan_s: float = Field(90.0, gt=0.0)
@@ -442,8 +571,11 @@ class PosRate:
         self.stats = {"plans": 0, "local": 0, "transit": 0, "reposition": 0, "switches": 0, "expansions": 0,
                       "capped": 0}
         self.last_choices: list[int] | None = None
+        self.wind = WindEstimate()
         lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, True, 1, 10)
         lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, False, 1, 10)
+        lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, False, 1, 10,
+                       camera=(1.0, 0.4, 1.0))
 
     # --- geometry of this view ---
     def _lattice(self, view: View) -> tuple[np.ndarray, float, float, bool]:
@@ -452,15 +584,33 @@ class PosRate:
         grid_mode = lim.turn_radius_m <= 0.0
         if grid_mode:
             return LATTICE_FRACTIONS * 0.5 * math.pi, lim.grid.cell_m, lim.grid.cell_m / lim.airspeed_mps, True
-        step = self.options.step_m or lim.footprint_m
+        opts = self.options
+        step = opts.step_m or lim.footprint_m
         v = view.vehicle
         gs = max(v.groundspeed_mps, v.airspeed_mps, lim.airspeed_mps)
-        radius = self.options.turn_margin * lim.turn_radius_m * (gs / lim.airspeed_mps) ** 2
+        base = (lim.turn_radius_m if opts.bank_deg is None
+                else lim.airspeed_mps**2 / (G0_MPS2 * math.tan(math.radians(opts.bank_deg))))
+        radius = opts.turn_margin * base * (gs / lim.airspeed_mps) ** 2
         d_max = min(step / radius, MAX_FLYING_TURN_RAD)
         return LATTICE_FRACTIONS * d_max, step, step / lim.airspeed_mps, False
 
+    def _camera(self, view: View) -> tuple[float, float, float] | None:
+        """(altitude, half field of view, airspeed) of the strapdown camera the lattice scores, or None."""
+        lim = view.limits
+        if self.options.camera != "strapdown" or lim.turn_radius_m <= 0.0 or lim.altitude_m <= 0.0:
+            return None
+        return lim.altitude_m, math.atan(0.5 * lim.footprint_m / lim.altitude_m), lim.airspeed_mps
+
+    def _leg_s(self, view: View, a, b) -> float:
+        """Flight time from point a to point b: wind-aware on a flying model (`wind_aware`), else at airspeed."""
+        wind = self.wind.wind_mps if self.options.wind_aware and view.limits.turn_radius_m > 0.0 else (0.0, 0.0)
+        return leg_time_s(b[0] - a[0], b[1] - a[1], view.limits.airspeed_mps, wind)
+
     def plan(self, view: View) -> Plan:
         self.stats["plans"] += 1
+        v = view.vehicle
+        if view.limits.turn_radius_m > 0.0:
+            self.wind.update(view.t_s, v.east_m, v.north_m, v.heading_rad, v.airspeed_mps)
         if not view.targets:
             return fly_home(view)
         deltas, step, dt, grid_mode = self._lattice(view)
@@ -512,7 +662,7 @@ class PosRate:
             inset = max(half - cell / 2, 0.0)
             aim = (min(max(v.east_m, ce - inset), ce + inset), min(max(v.north_m, cn - inset), cn + inset))
             before = t_arrive
-            t_arrive = view.t_s + math.hypot(aim[0] - v.east_m, aim[1] - v.north_m) / view.limits.airspeed_mps
+            t_arrive = view.t_s + self._leg_s(view, (v.east_m, v.north_m), aim)
             if abs(t_arrive - before) < 1.0:  # converged (at once when the aircraft is inside the square)
                 break
         return t_arrive - view.t_s, aim, (e, n)
@@ -545,7 +695,7 @@ class PosRate:
             centres[k] = scored[k][1]
         t_left = view.vehicle.time_left_s
         if lim.turn_radius_m > 0.0:  # a flying model still has to come home
-            t_left -= max(math.dist(centres[k], view.home) for k in alive) / lim.airspeed_mps
+            t_left -= max(self._leg_s(view, centres[k], view.home) for k in alive)
         per_s = COVER_EFFICIENCY / dt
 
         def found(cap, seconds):
@@ -561,7 +711,7 @@ class PosRate:
             for b in alive:
                 if b == a:
                     continue
-                t_ab = math.dist(centres[a], centres[b]) / lim.airspeed_mps
+                t_ab = self._leg_s(view, centres[a], centres[b])
                 early = 0.25 * t_left - t_a
                 got_a = found(caps[a], stay)
                 got_b = found(caps[b], span - stay - t_ab)  # b's share when a is left after the stay
@@ -605,7 +755,7 @@ class PosRate:
         x0, y0 = (grid.snap(v.east_m, v.north_m) if grid_mode else (v.east_m, v.north_m))
         choices, rate, expansions, capped = lattice_search(
             mass, (e0, n0), grid.cell_m, (x0, y0, v.heading_rad), deltas, step, view.limits.airspeed_mps,
-            grid_mode, horizon, opts.node_cap, drift, t_rep_rel)
+            grid_mode, horizon, opts.node_cap, drift, t_rep_rel, self._camera(view))
         self.stats["local"] += 1
         self.stats["expansions"] += expansions
         self.stats["capped"] += int(capped)

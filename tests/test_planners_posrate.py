@@ -54,6 +54,58 @@ def test_lattice_search_finds_the_exhaustive_optimum(grid_mode):
     assert pruned >= 4  # the bound cuts on some instances
 
 
+CAMERA = (100.0, math.atan(0.5), 18.0)  # strapdown, 100 m up, a 100 m footprint level (half field 26.6 deg)
+
+
+def test_a_camera_step_sees_its_banked_footprint_outside_the_turn():
+    from planners.posrate import step_samples
+
+    # Straight: the mid and end points, as without a camera.
+    assert np.array_equal(step_samples(0.0, 100.0, 100.0, CAMERA), step_samples(0.0, 100.0, 100.0))
+    assert np.allclose(step_samples(0.0, 100.0, 100.0), [(0.0, 50.0, 0.5), (0.0, 100.0, 1.0)])
+    for delta in (0.3, 0.9, 1.5):
+        r = 100.0 / delta
+        bank = math.atan(18.0**2 / (9.80665 * r))
+        lo, hi = 100.0 * math.tan(bank - math.atan(0.5)), 100.0 * math.tan(bank + math.atan(0.5))
+        right = step_samples(delta, 100.0, 100.0, CAMERA)
+        # A right turn's centre is r to the east of the start (heading north); the banked camera looks out
+        # of the turn, so every sample lies between r + lo and r + hi from the centre, the far bin's centre
+        # (hi - its half width) included.
+        dist = np.hypot(right[:, 0] - r, right[:, 1])
+        n_lat = math.ceil((hi - lo) / 100.0)
+        width = (hi - lo) / n_lat
+        assert dist.min() == pytest.approx(r + lo + 0.5 * width, abs=1e-9)
+        assert dist.max() == pytest.approx(r + hi - 0.5 * width, abs=1e-9)
+        assert len(right) == n_lat * len(set(right[:, 2]))
+        # along the outermost bin's circle, consecutive samples at most half a cell apart, the last at the end
+        outer = right[np.isclose(dist, dist.max())]
+        gaps = np.hypot(*np.diff(np.vstack([[r - (r + hi - 0.5 * width), 0.0], outer[:, :2]]), axis=0).T)
+        assert gaps.max() <= 0.5 * 100.0 * (1.0 + (hi - 0.5 * width) / r) + 1e-9
+        assert outer[-1, 2] == 1.0
+        # the left turn is the mirror image
+        left = step_samples(-delta, 100.0, 100.0, CAMERA)
+        assert np.allclose(left[:, 0], -right[:, 0]) and np.allclose(left[:, 1:], right[:, 1:])
+
+
+def test_camera_lattice_search_finds_the_exhaustive_optimum():
+    rng = np.random.default_rng(8)
+    deltas = LATTICE_FRACTIONS * 1.5
+    for trial in range(8):
+        size, density = (9, 0.6) if trial % 2 else (15, 0.15)
+        mass = rng.random((size, size)) ** 4 * (rng.random((size, size)) < density)
+        origin = (-50.0 * size, -50.0 * size)
+        start = (float(rng.uniform(-60, 60)), float(rng.uniform(-60, 60)), float(rng.uniform(0, 2 * math.pi)))
+        drift = (float(rng.normal(0, 0.5)), float(rng.normal(0, 0.5)))
+        choices, rate, _, capped = lattice_search(mass, origin, 100.0, start, deltas, 100.0, 18.0, False, 4, 10**7,
+                                                  drift, 11.0, CAMERA)
+        assert not capped
+        assert path_rate(mass, origin, 100.0, start, deltas, choices, 100.0, 18.0, False, drift, 11.0, CAMERA) == \
+            pytest.approx(rate, abs=1e-12)
+        best = max(path_rate(mass, origin, 100.0, start, deltas, seq, 100.0, 18.0, False, drift, 11.0, CAMERA)
+                   for seq in itertools.product(range(5), repeat=4))
+        assert rate == pytest.approx(best, abs=1e-12), f"trial {trial}"
+
+
 def test_a_tiny_node_budget_returns_the_greedy_path_and_says_so():
     rng = np.random.default_rng(7)
     mass = rng.random((15, 15))

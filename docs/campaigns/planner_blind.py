@@ -15,7 +15,8 @@ successes, which is what made tuning at N = 30 possible (docs/campaigns/planners
 `--truths K` flies each instance K times instead, with K truths drawn from the belief's own particles
 (numpy Generator seeded 1000 + seed, so every planner and variant meets the same truths) and counts real
 finds: what a campaign measures, with K times the draws. `PR_OPTS='{"adaptive": false}'` in the
-environment overrides pos-rate's options (a variant without a scenario file).
+environment overrides pos-rate's options (a variant without a scenario file), `PR_CONST='{"COVER_EFFICIENCY":
+0.6}'` its module constants.
 
 Per instance it also prints where the truth lies in the belief at 1 h: the share of the belief's
 probability in cells denser than the truth's own (uniform on [0, 1] when truth and belief agree).
@@ -64,6 +65,10 @@ def _pos_rate_options_from_env() -> None:
 
     import planners.posrate as PR
 
+    for name, value in json.loads(os.environ.get("PR_CONST", "{}")).items():  # module constants
+        if not hasattr(PR, name):
+            raise SystemExit(f"PR_CONST: planners.posrate has no constant {name}")
+        setattr(PR, name, value)
     opts = json.loads(os.environ.get("PR_OPTS", "{}"))
     if not opts:
         return
