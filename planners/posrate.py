@@ -69,8 +69,12 @@ LATTICE_FRACTIONS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # heading changes per
 # scored: tighter turns then pay, docs/campaigns/planners.md.)
 MAX_FLYING_TURN_RAD = 2.0
 COVER_EFFICIENCY = 0.8  # of a step's cells a real path sees new (overlap at turns, cells already searched)
+# New cells per step's time a flown path with the strapdown camera sweep sees (its turns look past the track):
+# 0.155-0.167 km2 of new water per minute on scene in JSBSim, 1.45-1.55 cells per 5.6 s (docs/campaigns/planners.md)
+CAMERA_COVER_CELLS = 1.5
 ALLOCATION_SPLITS = 65  # stay times tried in the allocation between targets
 EARLY_WEIGHT = 0.05  # weight of what an allocation finds in the first quarter of the time left
+CAMERA_SAMPLE_CELLS = 1.0  # along a banked step, the camera's samples are at most this many cells apart (outermost)
 MAX_CAPACITY_HALF_CELLS = 75  # the capacity window is at most 150 cells across
 
 
@@ -139,8 +143,8 @@ def step_samples(delta: float, step_m: float, cell_m: float, camera: tuple[float
     the step is an arc of radius r = step / |delta| flown at the bank phi = atan(v^2 / (g r)), so the camera
     looks across from alt tan(phi - a) to alt tan(phi + a) outside the turn (a the half field of view).
     That span is cut into bins at most a cell wide, and each bin's centre is sampled at fractions along the
-    arc spaced at most half a cell on the outermost bin's track (its length step + |delta| * offset). A
-    straight step gives the mid and end points, as without a camera.
+    arc spaced at most CAMERA_SAMPLE_CELLS cells on the outermost bin's track (its length step + |delta| *
+    offset). A straight step gives the mid and end points, as without a camera.
     """
     ad = abs(delta)
     if camera is None or ad < 1e-9:
@@ -152,7 +156,7 @@ def step_samples(delta: float, step_m: float, cell_m: float, camera: tuple[float
         n_lat = max(1, math.ceil((hi - lo) / cell_m - 1e-9))
         offsets = tuple(lo + (q + 0.5) * (hi - lo) / n_lat for q in range(n_lat))
         far = max(abs(o) for o in offsets)
-        n_f = max(2, math.ceil((step_m + ad * far) / (0.5 * cell_m) - 1e-9))
+        n_f = max(2, math.ceil((step_m + ad * far) / (CAMERA_SAMPLE_CELLS * cell_m) - 1e-9))
         fractions = tuple((q + 1) / n_f for q in range(n_f))
     out = []
     for f in fractions:
@@ -530,6 +534,10 @@ class WindEstimate:
 class PosRateOptions(Options):
     horizon_steps: int = Field(8, ge=1, le=16, description="lattice steps per local plan")
     execute_steps: int = Field(3, ge=1, le=16, description="steps flown before planning again")
+    flying_horizon_steps: int | None = Field(
+        None, ge=1, le=16, description="flying models: lattice steps per local plan (default: horizon_steps)")
+    flying_execute_steps: int | None = Field(
+        None, ge=1, le=16, description="flying models: steps flown before planning again (default: execute_steps)")
     step_m: float | None = Field(None, gt=0.0, description="length of a lattice step (default: the footprint side)")
     node_cap: int = Field(100_000, ge=0, description="node expansions per local plan (0: the greedy rollout)")
     turn_margin: float = Field(1.15, ge=1.0, le=3.0, description="turns are planned at this multiple of the radius")
@@ -549,6 +557,9 @@ class PosRateOptions(Options):
     bank_deg: float | None = Field(None, ge=10.0, le=45.0,
                                    description="bank of the tightest planned turn (default: the flight model's "
                                                "planning radius)")
+    cover_cells_per_step: float | None = Field(
+        None, gt=0.0, le=10.0, description="new cells the allocation expects per step's time (default: "
+                                           "COVER_EFFICIENCY, or CAMERA_COVER_CELLS with the camera sweep)")
     wind_aware: bool = Field(True, description="flying models: time transits and the allocation's legs at the "
                                                "groundspeed of the wind estimated from the flown track")
     retarget_s: float = Field(60.0, ge=0.0, description="the target choice stands this long (unless a target "
@@ -594,6 +605,13 @@ class PosRate:
         d_max = min(step / radius, MAX_FLYING_TURN_RAD)
         return LATTICE_FRACTIONS * d_max, step, step / lim.airspeed_mps, False
 
+    def _steps(self, grid_mode: bool) -> tuple[int, int]:
+        """(lattice steps per local plan, steps flown before planning again) for this flight model."""
+        o = self.options
+        if grid_mode:
+            return o.horizon_steps, o.execute_steps
+        return o.flying_horizon_steps or o.horizon_steps, o.flying_execute_steps or o.execute_steps
+
     def _camera(self, view: View) -> tuple[float, float, float] | None:
         """(altitude, half field of view, airspeed) of the strapdown camera the lattice scores, or None."""
         lim = view.limits
@@ -614,7 +632,7 @@ class PosRate:
         if not view.targets:
             return fly_home(view)
         deltas, step, dt, grid_mode = self._lattice(view)
-        horizon_s = self.options.horizon_steps * dt
+        horizon_s = self._steps(grid_mode)[0] * dt
         alive = {tv.target_id: tv for tv in view.targets}
         keep = (self._target in alive and tuple(sorted(alive)) == self._decided_ids
                 and view.t_s - self._decided_t_s < self.options.retarget_s)
@@ -696,7 +714,9 @@ class PosRate:
         t_left = view.vehicle.time_left_s
         if lim.turn_radius_m > 0.0:  # a flying model still has to come home
             t_left -= max(self._leg_s(view, centres[k], view.home) for k in alive)
-        per_s = COVER_EFFICIENCY / dt
+        per_s = (CAMERA_COVER_CELLS if self._camera(view) else COVER_EFFICIENCY) / dt
+        if self.options.cover_cells_per_step is not None:
+            per_s = self.options.cover_cells_per_step / dt
 
         def found(cap, seconds):
             idx = np.clip((np.maximum(seconds, 0.0) * per_s).astype(np.int64), 0, len(cap) - 1)
@@ -734,14 +754,16 @@ class PosRate:
         opts = self.options
         v = view.vehicle
         grid = view.limits.grid
-        horizon = opts.horizon_steps
+        horizon, n_exec = self._steps(grid_mode)
         t_rep_rel = 0.5 * horizon * dt
         e, n = target.positions(view.t_s + t_rep_rel)
         e1, n1 = target.positions(view.t_s + t_rep_rel + 60.0)
         w = np.asarray(target.weights)
         tot = float(w.sum()) or 1.0
         drift = (float(np.dot(w, e1 - e)) / tot / 60.0, float(np.dot(w, n1 - n)) / tot / 60.0)
-        reach = horizon * step * math.sqrt(2.0) + grid.cell_m
+        camera = self._camera(view)
+        # a banked camera looks up to about its altitude times tan(bank + half field) past the track: 2 altitudes
+        reach = horizon * step * math.sqrt(2.0) + grid.cell_m + (2.0 * camera[0] if camera else 0.0)
         # The window on the flight grid's cells (the cells the sensor model and the grid model use).
         i0, j0 = grid.index(v.east_m - reach, v.north_m - reach)
         i1, j1 = grid.index(v.east_m + reach, v.north_m + reach)
@@ -755,7 +777,7 @@ class PosRate:
         x0, y0 = (grid.snap(v.east_m, v.north_m) if grid_mode else (v.east_m, v.north_m))
         choices, rate, expansions, capped = lattice_search(
             mass, (e0, n0), grid.cell_m, (x0, y0, v.heading_rad), deltas, step, view.limits.airspeed_mps,
-            grid_mode, horizon, opts.node_cap, drift, t_rep_rel, self._camera(view))
+            grid_mode, horizon, opts.node_cap, drift, t_rep_rel, camera)
         self.stats["local"] += 1
         self.stats["expansions"] += expansions
         self.stats["capped"] += int(capped)
@@ -764,7 +786,7 @@ class PosRate:
             return self._reposition(view, target, grid_mode)
         wps: list[Waypoint] = []
         x, y, h, t = x0, y0, v.heading_rad, 0.0
-        n_exec = min(opts.execute_steps, horizon)
+        n_exec = min(n_exec, horizon)
         t_exec = 0.0
         for q, k in enumerate(choices):
             x, y, h, length, xm, ym = step_arc(x, y, h, float(deltas[k]), step, grid_mode, grid.cell_m)

@@ -15,7 +15,7 @@ import planners
 from cosim.geo import CellGrid
 from planners.base import Limits, TargetView, VehicleState, View
 from planners.iamsar import turn_violations
-from planners.posrate import LATTICE_FRACTIONS, lattice_search, path_rate
+from planners.posrate import CAMERA_SAMPLE_CELLS, LATTICE_FRACTIONS, lattice_search, path_rate
 
 GRID = CellGrid(100.0, 125_000.0)
 R_BANK = 18.0 ** 2 / (9.80665 * math.tan(math.radians(30.0)))
@@ -77,10 +77,11 @@ def test_a_camera_step_sees_its_banked_footprint_outside_the_turn():
         assert dist.min() == pytest.approx(r + lo + 0.5 * width, abs=1e-9)
         assert dist.max() == pytest.approx(r + hi - 0.5 * width, abs=1e-9)
         assert len(right) == n_lat * len(set(right[:, 2]))
-        # along the outermost bin's circle, consecutive samples at most half a cell apart, the last at the end
+        # along the outermost bin's circle, consecutive samples at most CAMERA_SAMPLE_CELLS apart, the last at
+        # the end of the step
         outer = right[np.isclose(dist, dist.max())]
         gaps = np.hypot(*np.diff(np.vstack([[r - (r + hi - 0.5 * width), 0.0], outer[:, :2]]), axis=0).T)
-        assert gaps.max() <= 0.5 * 100.0 * (1.0 + (hi - 0.5 * width) / r) + 1e-9
+        assert gaps.max() <= CAMERA_SAMPLE_CELLS * 100.0 + 1e-9
         assert outer[-1, 2] == 1.0
         # the left turn is the mirror image
         left = step_samples(-delta, 100.0, 100.0, CAMERA)
@@ -311,3 +312,71 @@ def test_adaptive_schedules_are_worth_at_least_the_plain_split_and_values_are_pr
     for k in got[True]:
         assert got[True][k] >= got[False][k] - 1e-12
         assert 0.0 <= got[True][k] <= 2.0 * (1.0 + EARLY_WEIGHT) + 1e-9
+
+
+def test_leg_times_in_wind_are_the_closed_forms():
+    from planners.posrate import leg_time_s
+
+    assert leg_time_s(3000.0, 4000.0, 18.0) == pytest.approx(5000.0 / 18.0)
+    assert leg_time_s(0.0, 1000.0, 18.0, (0.0, 5.0)) == pytest.approx(1000.0 / 23.0)  # tailwind
+    assert leg_time_s(0.0, 1000.0, 18.0, (0.0, -5.0)) == pytest.approx(1000.0 / 13.0)  # headwind
+    assert leg_time_s(1000.0, 0.0, 18.0, (0.0, 5.0)) == pytest.approx(1000.0 / math.sqrt(18.0**2 - 25.0))  # cross
+    assert leg_time_s(0.0, 1000.0, 18.0, (0.0, -20.0)) == pytest.approx(1000.0 / 1.8)  # no headway: a tenth
+    # any direction: the air vector (ground velocity less the wind) has the airspeed
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        de, dn = rng.normal(0, 1000, 2)
+        w = tuple(rng.normal(0, 5, 2))
+        t = leg_time_s(de, dn, 18.0, w)
+        assert math.hypot(de / t - w[0], dn / t - w[1]) == pytest.approx(18.0, rel=1e-9)
+
+
+def test_the_wind_is_recovered_from_straight_legs_and_turns_are_skipped():
+    from planners.posrate import WindEstimate
+
+    wind = (4.0, -2.5)
+    est = WindEstimate()
+    x = y = t = 0.0
+    rng = np.random.default_rng(13)
+    for leg in range(6):
+        h = float(rng.uniform(0, 2 * math.pi))
+        for _ in range(4):  # a plan every 17 s on one heading: each pair after the first is a sample
+            est.update(t, x, y, h, 18.0)
+            x += 17.0 * (18.0 * math.sin(h) + wind[0])
+            y += 17.0 * (18.0 * math.cos(h) + wind[1])
+            t += 17.0
+        assert est.wind_mps == pytest.approx(wind, abs=1e-9)
+    samples = est.samples
+    est.update(t, x + 500.0, y, 1.0, 18.0)  # a turn since the last plan: not a sample
+    est.update(t + 17.0, x + 900.0, y, 2.0, 18.0)
+    assert est.samples == samples and est.wind_mps == pytest.approx(wind, abs=1e-9)
+
+
+def test_transit_is_timed_at_the_groundspeed_of_the_estimated_wind():
+    far = cloud(0, (0.0, 9000.0), 300.0, seed=3)
+    times = []
+    for wind in ((0.0, 0.0), (0.0, 6.0), (0.0, -6.0)):
+        planner = planners.make("pos-rate")
+        planner.wind.wind_mps = wind
+        v = view([far], uav=(0.0, 0.0))
+        transit_s, aim, _ = planner._transit(v, far)
+        assert transit_s == pytest.approx(math.hypot(*aim) / (18.0 + wind[1]), rel=1e-9)
+        times.append(transit_s)
+    assert times[1] < times[0] < times[2]
+    # the grid model has no wind: its legs are at airspeed whatever the estimate says
+    planner = planners.make("pos-rate")
+    planner.wind.wind_mps = (0.0, 6.0)
+    transit_s, aim, _ = planner._transit(view([far], turn_radius=0.0), far)
+    assert transit_s == pytest.approx(math.hypot(*aim) / 18.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [21, 22, 23, 24])
+def test_flying_plans_with_the_camera_sweep_are_flyable_at_the_bank_limit(seed):
+    rng = np.random.default_rng(seed)
+    target = cloud(0, tuple(rng.uniform(-400, 400, 2)), float(rng.uniform(150, 500)), seed=seed)
+    heading = float(rng.uniform(0, 2 * math.pi))
+    plan = planners.make("pos-rate").plan(view([target], heading=heading))
+    assert plan.label.startswith("local target 0")
+    pts = np.array([(0.0, 0.0)] + [(w.east_m, w.north_m) for w in plan.waypoints])
+    behind = -200.0 * np.array([math.sin(heading), math.cos(heading)])
+    assert turn_violations(np.vstack([behind, pts]), R_BANK) == []
