@@ -534,10 +534,9 @@ class WindEstimate:
 class PosRateOptions(Options):
     horizon_steps: int = Field(8, ge=1, le=16, description="lattice steps per local plan")
     execute_steps: int = Field(3, ge=1, le=16, description="steps flown before planning again")
-    flying_horizon_steps: int | None = Field(
-        None, ge=1, le=16, description="flying models: lattice steps per local plan (default: horizon_steps)")
-    flying_execute_steps: int | None = Field(
-        None, ge=1, le=16, description="flying models: steps flown before planning again (default: execute_steps)")
+    flying_horizon_steps: int = Field(5, ge=1, le=16, description="flying models: lattice steps per local plan "
+                                                                 "(each step samples the camera's sweep)")
+    flying_execute_steps: int = Field(2, ge=1, le=16, description="flying models: steps flown before planning again")
     step_m: float | None = Field(None, gt=0.0, description="length of a lattice step (default: the footprint side)")
     node_cap: int = Field(100_000, ge=0, description="node expansions per local plan (0: the greedy rollout)")
     turn_margin: float = Field(1.15, ge=1.0, le=3.0, description="turns are planned at this multiple of the radius")
@@ -610,7 +609,7 @@ class PosRate:
         o = self.options
         if grid_mode:
             return o.horizon_steps, o.execute_steps
-        return o.flying_horizon_steps or o.horizon_steps, o.flying_execute_steps or o.execute_steps
+        return o.flying_horizon_steps, o.flying_execute_steps
 
     def _camera(self, view: View) -> tuple[float, float, float] | None:
         """(altitude, half field of view, airspeed) of the strapdown camera the lattice scores, or None."""

@@ -149,8 +149,8 @@ def test_flying_plans_are_flyable_at_the_bank_limit():
     # The first leg starts on the aircraft's heading: prepend a point behind it to check the first turn too.
     behind = -200.0 * np.array([math.sin(heading), math.cos(heading)])
     assert turn_violations(np.vstack([behind, pts]), R_BANK) == []
-    assert len(plan.waypoints) == 2 * planner.options.horizon_steps
-    assert plan.replan_after_s == pytest.approx(planner.options.execute_steps * 100.0 / 18.0, rel=1e-3)
+    assert len(plan.waypoints) == 2 * planner.options.flying_horizon_steps
+    assert plan.replan_after_s == pytest.approx(planner.options.flying_execute_steps * 100.0 / 18.0, rel=1e-3)
 
 
 def test_grid_plans_move_to_neighbouring_cells_without_reversing():
