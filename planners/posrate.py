@@ -2,31 +2,39 @@
 
 Owns the lattice, its branch and bound, target switching and the planner's state for one run.
 
-- Lattice: from the aircraft's position and heading, `horizon_steps` steps of `step_m` (default: the
-  footprint side), each an arc that changes the heading by one of five values in [-D, D]. For a flying
-  model D = min(step / R, 57 deg) with R the turn radius at the planning bank, times (groundspeed /
-  airspeed)^2 for wind and `turn_margin`, so every candidate is flyable (an arc of radius >= R; the
-  waypoints are each step's mid and end points, turns a fixed wing fillets at R). For the grid model
-  (turn radius 0) headings are multiples of 45 deg and a step is the move to the neighbouring cell that
-  way (D = 90 deg), which takes sqrt 2 of the time on a diagonal.
+- Lattice: from the aircraft's position and heading, `horizon_steps` steps (`flying_horizon_steps` on a
+  flying model) of `step_m` (default: the footprint side), each an arc that changes the heading by one of
+  five values in [-D, D]. For a flying model D = min(step / R, MAX_FLYING_TURN_RAD = 2 rad) with R the turn
+  radius at the planning bank (the flight model's, or `bank_deg`), times (groundspeed / airspeed)^2 for
+  wind and `turn_margin`, so every candidate is flyable (an arc of radius >= R; the waypoints are each
+  step's mid and end points, turns a fixed wing fillets at R). For the grid model (turn radius 0) headings
+  are multiples of 45 deg and a step is the move to the neighbouring cell that way (D = 90 deg), which
+  takes sqrt 2 of the time on a diagonal.
 - Score: the target's unfound weight times the POD, binned on the flight grid's cells at the middle of the
-  horizon; a step observes the cells of its sample points (mid and end; the end only on the grid), each
-  cell once, shifted by the cloud's drift between the sample's time and the binning time (the particles
-  the aircraft sees then are where the drift takes them). The objective is the observed mass per second
+  horizon; a step observes the cells of its sample points, each cell once, shifted by the cloud's drift
+  between the sample's time and the binning time (the particles the aircraft sees then are where the drift
+  takes them). Grid: the end cell. Flying, `camera = "strapdown"` (default): what the body-fixed camera
+  sees from the bank the step's arc needs, its footprint swung outside the turn (`step_samples`; a
+  straight step samples its mid and end points, a hard turn a band up to some 2 altitudes out, the sweep
+  that made the paper's zig-zagging B&B outfly the lawnmower under JSBSim, docs/campaigns/planners.md);
+  `"nadir"`: the mid and end points of every step. The objective is the observed mass per second
   of flight, J / T. With `frontier_bonus` b > 0 a cell's mass counts (1 + b f) times, f the share of its
   8 neighbours holding less than a quarter of its mass (searched water, or the cloud's edge;
   `frontier_weighted`): the searched region then grows compactly, without unsearched holes that cost a
   return later. The search is the same on the reweighted grid.
-- Bound: a node with g observed after time tau, r steps (s samples each) left, is bounded by
+- Bound: a node with g observed after time tau, r steps (at most s samples each) left, is bounded by
   (g + U) / (tau + r dt_min), U the smaller of the r s heaviest cells of the window and the sum over the
-  next q = 1..r steps of s times the heaviest cell within q steps' reach (`reach_bounds`): every
+  next q = 1..r steps of s times the heaviest cell within q steps' reach, the camera's farthest sample
+  included (`reach_bounds`): every
   completion observes at most r s new cells, each within reach, and takes at least r dt_min. Admissible,
   so with the node budget not hit the best path is exact (tests check against exhaustive enumeration).
   An incumbent from a greedy rollout starts the search.
-- Receding horizon: the first `execute_steps` steps are flown, then the planner asks again.
+- Receding horizon: the first `execute_steps` (`flying_execute_steps`) steps are flown, then the planner
+  asks again.
 - Targets: going to each target first is valued by the best split of the time left between it and
   another target: C_a(t) + C_b(T - transit_a - t - transit_ab) maximised over the stay t, C(t) the sum of
-  a target's heaviest cells at its forecast arrival, COVER_EFFICIENCY cells per step's time, plus
+  a target's heaviest cells at its forecast arrival, COVER_EFFICIENCY cells per step's time
+  (CAMERA_COVER_CELLS with the camera sweep, measured; `cover_cells_per_step` overrides both), plus
   EARLY_WEIGHT times what that schedule finds by a quarter of T (finding sooner breaks ties;
   `_allocation`). With `conditional` (default) a target's capacity is divided by its remaining weight:
   the probability of finding it given that it is not found yet (Bayes; a target searched without a find
@@ -40,7 +48,11 @@ Owns the lattice, its branch and bound, target switching and the planner's state
   cost with two targets). This replaced a rule by probability per second over transit plus one horizon,
   which let a searched-out target's dregs hold the aircraft (no better in paired campaigns either).
   Transit aims at the nearest point of the target's eta-square at the forecast arrival time
-  (intercept-aware: where the cloud will be), re-aimed every `transit_replan_s`. If nothing is in reach
+  (intercept-aware: where the cloud will be), re-aimed every `transit_replan_s`. On a flying model with
+  `wind_aware` (default) transits, the legs between targets and the way home are timed at the groundspeed
+  in the wind the planner estimates from its own track (`WindEstimate`: between two plans on one nose
+  heading, ground displacement less air displacement; `leg_time_s`): 20 km upwind in the shipped
+  scenarios' 10 m/s takes twice the time it takes downwind. If nothing is in reach
   (the neighbourhood is searched out) it flies to the heaviest cell of the target's belief, drift
   included.
 - Cost: the kernel (`_lattice_bnb`, compiled by cosim.jit) steps by precomputed rotations (`_step_tables`,
