@@ -34,7 +34,8 @@ Owns the lattice, its branch and bound, target switching and the planner's state
 - Targets: going to each target first is valued by the best split of the time left between it and
   another target: C_a(t) + C_b(T - transit_a - t - transit_ab) maximised over the stay t, C(t) the sum of
   a target's heaviest cells at its forecast arrival, COVER_EFFICIENCY cells per step's time
-  (CAMERA_COVER_CELLS with the camera sweep, measured; `cover_cells_per_step` overrides both), plus
+  (`cover_cells_per_step`; the flown camera sweep's 1.5 new cells per step lost 5 targets of 40 under
+  JSBSim, docs/campaigns/planners.md), plus
   EARLY_WEIGHT times what that schedule finds by a quarter of T (finding sooner breaks ties;
   `_allocation`). With `conditional` (default) a target's capacity is divided by its remaining weight:
   the probability of finding it given that it is not found yet (Bayes; a target searched without a find
@@ -81,9 +82,6 @@ LATTICE_FRACTIONS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # heading changes per
 # scored: tighter turns then pay, docs/campaigns/planners.md.)
 MAX_FLYING_TURN_RAD = 2.0
 COVER_EFFICIENCY = 0.8  # of a step's cells a real path sees new (overlap at turns, cells already searched)
-# New cells per step's time a flown path with the strapdown camera sweep sees (its turns look past the track):
-# 0.155-0.167 km2 of new water per minute on scene in JSBSim, 1.45-1.55 cells per 5.6 s (docs/campaigns/planners.md)
-CAMERA_COVER_CELLS = 1.5
 ALLOCATION_SPLITS = 65  # stay times tried in the allocation between targets
 EARLY_WEIGHT = 0.05  # weight of what an allocation finds in the first quarter of the time left
 CAMERA_SAMPLE_CELLS = 1.0  # along a banked step, the camera's samples are at most this many cells apart (outermost)
@@ -570,7 +568,7 @@ class PosRateOptions(Options):
                                                "planning radius)")
     cover_cells_per_step: float | None = Field(
         None, gt=0.0, le=10.0, description="new cells the allocation expects per step's time (default: "
-                                           "COVER_EFFICIENCY, or CAMERA_COVER_CELLS with the camera sweep)")
+                                           "COVER_EFFICIENCY; the camera sweep's 1.5 was worse under JSBSim)")
     wind_aware: bool = Field(True, description="flying models: time transits and the allocation's legs at the "
                                                "groundspeed of the wind estimated from the flown track")
     retarget_s: float = Field(60.0, ge=0.0, description="the target choice stands this long (unless a target "
@@ -725,9 +723,8 @@ class PosRate:
         t_left = view.vehicle.time_left_s
         if lim.turn_radius_m > 0.0:  # a flying model still has to come home
             t_left -= max(self._leg_s(view, centres[k], view.home) for k in alive)
-        per_s = (CAMERA_COVER_CELLS if self._camera(view) else COVER_EFFICIENCY) / dt
-        if self.options.cover_cells_per_step is not None:
-            per_s = self.options.cover_cells_per_step / dt
+        cover = self.options.cover_cells_per_step
+        per_s = (COVER_EFFICIENCY if cover is None else cover) / dt
 
         def found(cap, seconds):
             idx = np.clip((np.maximum(seconds, 0.0) * per_s).astype(np.int64), 0, len(cap) - 1)
