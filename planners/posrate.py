@@ -58,6 +58,9 @@ Owns the lattice, its branch and bound, target switching and the planner's state
   included.
 - Cost: the kernel (`_lattice_bnb`, compiled by cosim.jit) steps by precomputed rotations (`_step_tables`,
   no trigonometry per node) and the reach bound is a compiled running maximum (`_reach_bounds`).
+  The camera samples are precomputed per heading change (`_sample_tables`) and rotated per node; a hard
+  turn takes up to 6 of them and loosens the bound, so flying models plan 5 steps (8 steps took a third
+  of a JSBSim run's wall, 5 take 3-4 %).
 """
 
 from __future__ import annotations
