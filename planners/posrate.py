@@ -2,31 +2,40 @@
 
 Owns the lattice, its branch and bound, target switching and the planner's state for one run.
 
-- Lattice: from the aircraft's position and heading, `horizon_steps` steps of `step_m` (default: the
-  footprint side), each an arc that changes the heading by one of five values in [-D, D]. For a flying
-  model D = min(step / R, 57 deg) with R the turn radius at the planning bank, times (groundspeed /
-  airspeed)^2 for wind and `turn_margin`, so every candidate is flyable (an arc of radius >= R; the
-  waypoints are each step's mid and end points, turns a fixed wing fillets at R). For the grid model
-  (turn radius 0) headings are multiples of 45 deg and a step is the move to the neighbouring cell that
-  way (D = 90 deg), which takes sqrt 2 of the time on a diagonal.
+- Lattice: from the aircraft's position and heading, `horizon_steps` steps (`flying_horizon_steps` on a
+  flying model) of `step_m` (default: the footprint side), each an arc that changes the heading by one of
+  five values in [-D, D]. For a flying model D = min(step / R, MAX_FLYING_TURN_RAD = 2 rad) with R the turn
+  radius at the planning bank (the flight model's, or `bank_deg`), times (groundspeed / airspeed)^2 for
+  wind and `turn_margin`, so every candidate is flyable (an arc of radius >= R; the waypoints are each
+  step's mid and end points, turns a fixed wing fillets at R). For the grid model (turn radius 0) headings
+  are multiples of 45 deg and a step is the move to the neighbouring cell that way (D = 90 deg), which
+  takes sqrt 2 of the time on a diagonal.
 - Score: the target's unfound weight times the POD, binned on the flight grid's cells at the middle of the
-  horizon; a step observes the cells of its sample points (mid and end; the end only on the grid), each
-  cell once, shifted by the cloud's drift between the sample's time and the binning time (the particles
-  the aircraft sees then are where the drift takes them). The objective is the observed mass per second
+  horizon; a step observes the cells of its sample points, each cell once, shifted by the cloud's drift
+  between the sample's time and the binning time (the particles the aircraft sees then are where the drift
+  takes them). Grid: the end cell. Flying, `camera = "strapdown"` (default): what the body-fixed camera
+  sees from the bank the step's arc needs, its footprint swung outside the turn (`step_samples`; a
+  straight step samples its mid and end points, a hard turn a band up to some 2 altitudes out, the sweep
+  that made the paper's zig-zagging B&B outfly the lawnmower under JSBSim, docs/campaigns/planners.md);
+  `"nadir"`: the mid and end points of every step. The objective is the observed mass per second
   of flight, J / T. With `frontier_bonus` b > 0 a cell's mass counts (1 + b f) times, f the share of its
   8 neighbours holding less than a quarter of its mass (searched water, or the cloud's edge;
   `frontier_weighted`): the searched region then grows compactly, without unsearched holes that cost a
   return later. The search is the same on the reweighted grid.
-- Bound: a node with g observed after time tau, r steps (s samples each) left, is bounded by
+- Bound: a node with g observed after time tau, r steps (at most s samples each) left, is bounded by
   (g + U) / (tau + r dt_min), U the smaller of the r s heaviest cells of the window and the sum over the
-  next q = 1..r steps of s times the heaviest cell within q steps' reach (`reach_bounds`): every
+  next q = 1..r steps of s times the heaviest cell within q steps' reach, the camera's farthest sample
+  included (`reach_bounds`): every
   completion observes at most r s new cells, each within reach, and takes at least r dt_min. Admissible,
   so with the node budget not hit the best path is exact (tests check against exhaustive enumeration).
   An incumbent from a greedy rollout starts the search.
-- Receding horizon: the first `execute_steps` steps are flown, then the planner asks again.
+- Receding horizon: the first `execute_steps` (`flying_execute_steps`) steps are flown, then the planner
+  asks again.
 - Targets: going to each target first is valued by the best split of the time left between it and
   another target: C_a(t) + C_b(T - transit_a - t - transit_ab) maximised over the stay t, C(t) the sum of
-  a target's heaviest cells at its forecast arrival, COVER_EFFICIENCY cells per step's time, plus
+  a target's heaviest cells at its forecast arrival, COVER_EFFICIENCY cells per step's time
+  (`cover_cells_per_step`; the flown camera sweep's 1.5 new cells per step lost 5 targets of 40 under
+  JSBSim, docs/campaigns/planners.md), plus
   EARLY_WEIGHT times what that schedule finds by a quarter of T (finding sooner breaks ties;
   `_allocation`). With `conditional` (default) a target's capacity is divided by its remaining weight:
   the probability of finding it given that it is not found yet (Bayes; a target searched without a find
@@ -40,17 +49,24 @@ Owns the lattice, its branch and bound, target switching and the planner's state
   cost with two targets). This replaced a rule by probability per second over transit plus one horizon,
   which let a searched-out target's dregs hold the aircraft (no better in paired campaigns either).
   Transit aims at the nearest point of the target's eta-square at the forecast arrival time
-  (intercept-aware: where the cloud will be), re-aimed every `transit_replan_s`. If nothing is in reach
+  (intercept-aware: where the cloud will be), re-aimed every `transit_replan_s`. On a flying model with
+  `wind_aware` (default) transits, the legs between targets and the way home are timed at the groundspeed
+  in the wind the planner estimates from its own track (`WindEstimate`: between two plans on one nose
+  heading, ground displacement less air displacement; `leg_time_s`): 20 km upwind in the shipped
+  scenarios' 10 m/s takes twice the time it takes downwind. If nothing is in reach
   (the neighbourhood is searched out) it flies to the heaviest cell of the target's belief, drift
   included.
 - Cost: the kernel (`_lattice_bnb`, compiled by cosim.jit) steps by precomputed rotations (`_step_tables`,
   no trigonometry per node) and the reach bound is a compiled running maximum (`_reach_bounds`).
+  The camera samples are precomputed per heading change (`_sample_tables`) and rotated per node; a hard
+  turn takes up to 6 of them and loosens the bound, so flying models plan 5 steps (8 steps took a third
+  of a JSBSim run's wall, 5 take 3-4 %).
 """
 
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -63,10 +79,15 @@ from planners.bnb import eta_square_binned
 from planners.common import fly_home, intercept, waypoint
 
 LATTICE_FRACTIONS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # heading changes per step, times D
-MAX_FLYING_TURN_RAD = 1.0  # per step: arcs of up to 57 deg keep the mid/end polyline filletable at R
+# Per step. The mid/end waypoints of an arc of radius r turning d are a polyline inscribed in it, turning d / 2
+# at each vertex, which a fixed wing can fillet at r cos(d / 4): with r >= turn_margin R (1.15 R by default)
+# that is >= R up to d = 4 acos(1 / 1.15) = 2.06 rad. (It was 1.0 rad until the turns' camera sweep was
+# scored: tighter turns then pay, docs/campaigns/planners.md.)
+MAX_FLYING_TURN_RAD = 2.0
 COVER_EFFICIENCY = 0.8  # of a step's cells a real path sees new (overlap at turns, cells already searched)
 ALLOCATION_SPLITS = 65  # stay times tried in the allocation between targets
 EARLY_WEIGHT = 0.05  # weight of what an allocation finds in the first quarter of the time left
+CAMERA_SAMPLE_CELLS = 1.0  # along a banked step, the camera's samples are at most this many cells apart (outermost)
 MAX_CAPACITY_HALF_CELLS = 75  # the capacity window is at most 150 cells across
 
 
@@ -123,6 +144,61 @@ def _step_tables(deltas: np.ndarray, step_m: float, grid_mode: bool) -> np.ndarr
     return out
 
 
+G0_MPS2 = 9.80665
+
+
+def step_samples(delta: float, step_m: float, cell_m: float, camera: tuple[float, float, float] | None = None
+                 ) -> np.ndarray:
+    """The points a flying step observes, for heading north from the origin: rows (east, north, time fraction).
+
+    Without a camera model (None: a nadir footprint one cell wide) the step's mid and end points, as the
+    lattice always took them. With `camera = (altitude_m, half_fov_rad, airspeed_mps)` a strapdown camera:
+    the step is an arc of radius r = step / |delta| flown at the bank phi = atan(v^2 / (g r)), so the camera
+    looks across from alt tan(phi - a) to alt tan(phi + a) outside the turn (a the half field of view).
+    That span is cut into bins at most a cell wide, and each bin's centre is sampled at fractions along the
+    arc spaced at most CAMERA_SAMPLE_CELLS cells on the outermost bin's track (its length step + |delta| *
+    offset). A straight step gives the mid and end points, as without a camera.
+    """
+    ad = abs(delta)
+    if camera is None or ad < 1e-9:
+        fractions, offsets = (0.5, 1.0), (0.0,)
+    else:
+        alt, half_fov, v = camera
+        bank = math.atan(v * v * ad / (G0_MPS2 * step_m))
+        lo, hi = alt * math.tan(bank - half_fov), alt * math.tan(min(bank + half_fov, 1.5))
+        n_lat = max(1, math.ceil((hi - lo) / cell_m - 1e-9))
+        offsets = tuple(lo + (q + 0.5) * (hi - lo) / n_lat for q in range(n_lat))
+        far = max(abs(o) for o in offsets)
+        n_f = max(2, math.ceil((step_m + ad * far) / (CAMERA_SAMPLE_CELLS * cell_m) - 1e-9))
+        fractions = tuple((q + 1) / n_f for q in range(n_f))
+    out = []
+    for f in fractions:
+        a = f * delta  # heading change so far; the point lies a chord along half of it
+        chord = f * step_m if ad < 1e-9 else 2.0 * (step_m / ad) * math.sin(0.5 * abs(a))
+        pe, pn = chord * math.sin(0.5 * a), chord * math.cos(0.5 * a)
+        # outward: left of the heading in a right (clockwise, delta > 0) turn, right of it in a left turn
+        sign = -1.0 if delta > 0 else 1.0
+        for o in offsets:
+            out.append((pe + sign * o * math.cos(a), pn - sign * o * math.sin(a), f))
+    return np.array(out, dtype=np.float64)
+
+
+def _sample_tables(deltas: np.ndarray, step_m: float, cell_m: float, camera) -> tuple[np.ndarray, np.ndarray]:
+    """Every heading change's `step_samples`, padded: (samples [k, q, (east, north, fraction)], counts [k])."""
+    rows = [step_samples(float(d), step_m, cell_m, camera) for d in deltas]
+    width = max(len(r) for r in rows)
+    samp = np.zeros((len(rows), width, 3))
+    for k, r in enumerate(rows):
+        samp[k, :len(r)] = r
+    return samp, np.array([len(r) for r in rows], dtype=np.int64)
+
+
+def _sample_world(x: float, y: float, h: float, row) -> tuple[float, float]:
+    """A sample row of heading north moved to (x, y) and turned to heading h (as the kernel does)."""
+    s, c = math.sin(h), math.cos(h)
+    return x + row[0] * c + row[1] * s, y - row[0] * s + row[1] * c
+
+
 _GRID_DI = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)  # heading index k: bearing k * 45 deg
 _GRID_DJ = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
 
@@ -155,8 +231,47 @@ def _fast_cell(ny, nx, e0, n0, inv_cell, x, y):
     return int(fj) * nx + int(fi)
 
 
+@jit(nogil=True, inline="always")
+def _observe(m, visits, marked, d, samp, nsamp, k, grid_mode, ny, nx, e0, n0, inv_cell, x, y, s, c, t0, t2, x2, y2,
+             ve, vn, t_rep):
+    """Mark the cells step k's samples see (row d of `marked`) and return the new mass they add.
+
+    Grid: the end cell. Flying: samp[k, q] = (east, north, time fraction) of sample q for heading north from
+    the origin, rotated to heading h (sin h = s, cos h = c) and moved to (x, y). Each sample is looked up at
+    its position minus the drift (ve, vn) * (time - t_rep); a cell counts once along the whole path.
+    """
+    gain = 0.0
+    if grid_mode:
+        ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
+        marked[d, 0] = ce
+        if ce >= 0:
+            if visits[ce] == 0:
+                gain += m[ce]
+            visits[ce] += 1
+        return gain
+    for q in range(nsamp[k]):
+        ex, nx_, f = samp[k, q, 0], samp[k, q, 1], samp[k, q, 2]
+        tq = t0 + f * (t2 - t0)
+        cq = _fast_cell(ny, nx, e0, n0, inv_cell, x + ex * c + nx_ * s - ve * (tq - t_rep),
+                        y - ex * s + nx_ * c - vn * (tq - t_rep))
+        marked[d, q] = cq
+        if cq >= 0:
+            if visits[cq] == 0:
+                gain += m[cq]
+            visits[cq] += 1
+    return gain
+
+
+@jit(nogil=True, inline="always")
+def _unmark(visits, marked, d):
+    for q in range(marked.shape[1]):
+        if marked[d, q] >= 0:
+            visits[marked[d, q]] -= 1
+        marked[d, q] = -1
+
+
 @jit(nogil=True)
-def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, speed, grid_mode, horizon,
+def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, samp, nsamp, step_m, speed, grid_mode, horizon,
                  node_cap, ve, vn, t_rep):
     """Depth-first branch and bound over heading sequences; see the module docstring.
 
@@ -167,7 +282,7 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
     inv_cell = 1.0 / cell_m
     m = mass.ravel()
     nd = tab.shape[0]
-    spp = 1 if grid_mode else 2
+    spp = 1 if grid_mode else samp.shape[1]  # most samples a step takes
     desc = np.sort(m)[::-1]
     S = np.zeros(horizon * spp + 1)
     for k in range(1, horizon * spp + 1):
@@ -181,7 +296,8 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
     H = np.zeros(horizon + 1)
     T = np.zeros(horizon + 1)
     G = np.zeros(horizon + 1)
-    marked = np.full((horizon + 1, 2), -1, np.int64)
+    marked = np.full((horizon + 1, spp), -1, np.int64)
+    probe = np.full((1, spp), -1, np.int64)
     nxt = np.zeros(horizon + 1, np.int64)
     cur = np.zeros(horizon, np.int64)
     best_choices = np.zeros(horizon, np.int64)
@@ -197,46 +313,23 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
             x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, k, X[d], Y[d], SH[d], CH[d], H[d], step_m,
                                                             grid_mode, cell_m)
             t2 = T[d] + length / speed
-            gain = 0.0
-            ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
-            cm = -1
-            if not grid_mode:
-                tm = T[d] + 0.5 * length / speed
-                cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
-            if cm >= 0 and visits[cm] == 0:
-                gain += m[cm]
-            if ce >= 0 and visits[ce] == 0 and ce != cm:
-                gain += m[ce]
+            gain = _observe(m, visits, probe, 0, samp, nsamp, k, grid_mode, ny, nx, e0, n0, inv_cell, X[d], Y[d],
+                            SH[d], CH[d], T[d], t2, x2, y2, ve, vn, t_rep)
+            _unmark(visits, probe, 0)
             rate = gain / (length / speed)
             if rate > pick_gain:
                 pick, pick_gain = k, rate
         x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, pick, X[d], Y[d], SH[d], CH[d], H[d], step_m,
                                                         grid_mode, cell_m)
         T[d + 1] = T[d] + length / speed
+        G[d + 1] = G[d] + _observe(m, visits, marked, d + 1, samp, nsamp, pick, grid_mode, ny, nx, e0, n0, inv_cell,
+                                   X[d], Y[d], SH[d], CH[d], T[d], T[d + 1], x2, y2, ve, vn, t_rep)
         X[d + 1], Y[d + 1], SH[d + 1], CH[d + 1], H[d + 1] = x2, y2, s2, c2, h2
-        G[d + 1] = G[d]
-        if not grid_mode:
-            tm = T[d] + 0.5 * length / speed
-            cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
-            marked[d + 1, 1] = cm
-            if cm >= 0:
-                if visits[cm] == 0:
-                    G[d + 1] += m[cm]
-                visits[cm] += 1
-        ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (T[d + 1] - t_rep), y2 - vn * (T[d + 1] - t_rep))
-        marked[d + 1, 0] = ce
-        if ce >= 0:
-            if visits[ce] == 0:
-                G[d + 1] += m[ce]
-            visits[ce] += 1
         cur[d] = pick
     best = G[horizon] / T[horizon]
     best_choices[:] = cur
     for d in range(horizon, 0, -1):
-        for s in range(2):
-            if marked[d, s] >= 0:
-                visits[marked[d, s]] -= 1
-            marked[d, s] = -1
+        _unmark(visits, marked, d)
 
     expansions, capped, d = 0, False, 0
     nxt[0] = 0
@@ -249,10 +342,7 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
         if d == horizon or nxt[d] >= nd:
             if d == 0:
                 break
-            for s in range(2):
-                if marked[d, s] >= 0:
-                    visits[marked[d, s]] -= 1
-                marked[d, s] = -1
+            _unmark(visits, marked, d)
             d -= 1
             continue
         if nxt[d] == 0:
@@ -265,31 +355,16 @@ def _lattice_bnb(mass, reach_bound, e0, n0, cell_m, x0, y0, h0, tab, step_m, spe
         x2, y2, s2, c2, h2, length, xm, ym = _fast_step(tab, k, X[d], Y[d], SH[d], CH[d], H[d], step_m, grid_mode,
                                                         cell_m)
         t2 = T[d] + length / speed
-        g2 = G[d]
-        if not grid_mode:
-            tm = T[d] + 0.5 * length / speed
-            cm = _fast_cell(ny, nx, e0, n0, inv_cell, xm - ve * (tm - t_rep), ym - vn * (tm - t_rep))
-            marked[d + 1, 1] = cm
-            if cm >= 0:
-                if visits[cm] == 0:
-                    g2 += m[cm]
-                visits[cm] += 1
+        g2 = G[d] + _observe(m, visits, marked, d + 1, samp, nsamp, k, grid_mode, ny, nx, e0, n0, inv_cell, X[d],
+                             Y[d], SH[d], CH[d], T[d], t2, x2, y2, ve, vn, t_rep)
         ce = _fast_cell(ny, nx, e0, n0, inv_cell, x2 - ve * (t2 - t_rep), y2 - vn * (t2 - t_rep))
-        marked[d + 1, 0] = ce
-        if ce >= 0:
-            if visits[ce] == 0:
-                g2 += m[ce]
-            visits[ce] += 1
         r = horizon - d - 1
         rest = S[r * spp]
         if ce >= 0 and reach_bound[r, ce] < rest:
             rest = reach_bound[r, ce]
         bound = (g2 + rest) / (t2 + r * dt_min)
         if bound <= best:
-            for s in range(2):
-                if marked[d + 1, s] >= 0:
-                    visits[marked[d + 1, s]] -= 1
-                marked[d + 1, s] = -1
+            _unmark(visits, marked, d + 1)
             continue
         X[d + 1], Y[d + 1], SH[d + 1], CH[d + 1], H[d + 1], T[d + 1], G[d + 1] = x2, y2, s2, c2, h2, t2, g2
         cur[d] = k
@@ -337,19 +412,21 @@ def _reach_bounds(mass, halves, spp):
 
 
 def reach_bounds(mass: np.ndarray, cell_m: float, step_m: float, speed_mps: float, grid_mode: bool, horizon: int,
-                 drift_mps: tuple[float, float]) -> np.ndarray:
+                 drift_mps: tuple[float, float], samples_per_step: int = 2, offset_m: float = 0.0) -> np.ndarray:
     """B[r, c]: most mass r more steps can add from a node whose end sample is in cell c.
 
     The samples of the q-th step from there lie within q steps (plus the drift over q steps, plus a cell for
-    where in its cell the node is) of it, so each adds at most the heaviest cell of that box:
-    B[r] = samples per step * sum over q = 1..r of the box maximum of half-width w_q cells. Admissible; the
-    kernel uses the smaller of this and the r heaviest cells of the window.
+    where in its cell the node is, plus `offset_m`, the farthest a flying step's sample lies from its arc) of
+    it, so each adds at most the heaviest cell of that box: B[r] = samples per step * sum over q = 1..r of the
+    box maximum of half-width w_q cells. Admissible; the kernel uses the smaller of this and the r heaviest
+    cells of the window.
     """
     drift = math.hypot(*drift_mps) * step_m / speed_mps
     halves = np.zeros(horizon + 1, np.int64)
     for q in range(1, horizon + 1):
-        halves[q] = (q if grid_mode else math.ceil(q * step_m / cell_m)) + math.ceil(q * drift / cell_m) + 1
-    return _reach_bounds(np.ascontiguousarray(mass, dtype=np.float64), halves, 1 if grid_mode else 2)
+        halves[q] = ((q if grid_mode else math.ceil((q * step_m + offset_m) / cell_m)) + math.ceil(q * drift / cell_m)
+                     + 1)
+    return _reach_bounds(np.ascontiguousarray(mass, dtype=np.float64), halves, 1 if grid_mode else samples_per_step)
 
 
 def frontier_weighted(mass: np.ndarray, bonus: float, depleted: float = 0.25) -> np.ndarray:
@@ -371,20 +448,31 @@ def frontier_weighted(mass: np.ndarray, bonus: float, depleted: float = 0.25) ->
 
 def lattice_search(mass: np.ndarray, origin_m: tuple[float, float], cell_m: float, start: tuple[float, float, float],
                    deltas: np.ndarray, step_m: float, speed_mps: float, grid_mode: bool, horizon: int,
-                   node_cap: int, drift_mps: tuple[float, float] = (0.0, 0.0), t_rep_s: float = 0.0):
-    """Best heading sequence: (choice indices, rate in mass per second, expansions, capped)."""
+                   node_cap: int, drift_mps: tuple[float, float] = (0.0, 0.0), t_rep_s: float = 0.0,
+                   camera: tuple[float, float, float] | None = None):
+    """Best heading sequence: (choice indices, rate in mass per second, expansions, capped).
+
+    `camera` (flying only): (altitude_m, half_fov_rad, airspeed_mps) of a strapdown camera whose banked
+    footprint the steps observe (`step_samples`); None: the mid and end points of each step.
+    """
     mass = np.ascontiguousarray(mass, dtype=np.float64)
+    deltas = np.asarray(deltas, dtype=np.float64)
+    samp, nsamp = _sample_tables(deltas, float(step_m), float(cell_m), None if grid_mode else camera)
+    # q steps on, a sample lies within (q - 1) steps plus its own distance from its step's start
+    offset = float(max(np.hypot(samp[k, :nsamp[k], 0], samp[k, :nsamp[k], 1]).max() for k in range(len(deltas))))
+    offset -= float(step_m)
     choices, rate, expansions, capped = _lattice_bnb(
-        mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps), float(origin_m[0]),
-        float(origin_m[1]), float(cell_m), float(start[0]), float(start[1]), float(start[2]),
-        _step_tables(np.asarray(deltas, dtype=np.float64), float(step_m), bool(grid_mode)), float(step_m),
+        mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps, samp.shape[1],
+                           max(offset, 0.0)),
+        float(origin_m[0]), float(origin_m[1]), float(cell_m), float(start[0]), float(start[1]), float(start[2]),
+        _step_tables(deltas, float(step_m), bool(grid_mode)), samp, nsamp, float(step_m),
         float(speed_mps), bool(grid_mode), int(horizon), int(node_cap), float(drift_mps[0]), float(drift_mps[1]),
         float(t_rep_s))
     return [int(c) for c in choices], float(rate), int(expansions), bool(capped)
 
 
 def path_rate(mass, origin_m, cell_m, start, deltas, choices, step_m, speed_mps, grid_mode,
-              drift_mps=(0.0, 0.0), t_rep_s=0.0) -> float:
+              drift_mps=(0.0, 0.0), t_rep_s=0.0, camera=None) -> float:
     """The objective of one heading sequence, computed plainly (the oracle of the tests)."""
     x, y, h = start
     seen = set()
@@ -393,9 +481,11 @@ def path_rate(mass, origin_m, cell_m, start, deltas, choices, step_m, speed_mps,
     t = got = 0.0
     for k in choices:
         x2, y2, h2, length, xm, ym = step_arc(x, y, h, float(deltas[k]), step_m, grid_mode, cell_m)
-        samples = [(xm, ym, t + 0.5 * length / speed_mps)] if not grid_mode else []
-        t += length / speed_mps
-        samples.append((x2, y2, t))
+        dt = length / speed_mps
+        samples = ([(x2, y2, t + dt)] if grid_mode else
+                   [(*_sample_world(x, y, h, row), t + row[2] * dt)
+                    for row in step_samples(float(deltas[k]), step_m, cell_m, camera)])
+        t += dt
         for sx, sy, st in samples:
             c = _cell(mass.shape, origin_m[0], origin_m[1], cell_m, sx - drift_mps[0] * (st - t_rep_s),
                       sy - drift_mps[1] * (st - t_rep_s))
@@ -406,9 +496,60 @@ def path_rate(mass, origin_m, cell_m, start, deltas, choices, step_m, speed_mps,
     return got / t
 
 
+def leg_time_s(de_m: float, dn_m: float, airspeed_mps: float, wind_mps: tuple[float, float] = (0.0, 0.0)) -> float:
+    """Time to fly (de, dn) over the ground in a steady wind: the air vector v_a u_a + w points along the leg,
+    so the groundspeed is w.u + sqrt(v_a^2 - (w x u)^2), u the leg's unit vector. A leg the wind forbids (a
+    headwind at or above the airspeed) is flown at a tenth of the airspeed."""
+    dist = math.hypot(de_m, dn_m)
+    if dist == 0.0:
+        return 0.0
+    ue, un = de_m / dist, dn_m / dist
+    along = wind_mps[0] * ue + wind_mps[1] * un
+    cross = wind_mps[0] * un - wind_mps[1] * ue
+    ground = along + math.sqrt(max(airspeed_mps**2 - cross**2, 0.0))
+    return dist / max(ground, 0.1 * airspeed_mps)
+
+
+class WindEstimate:
+    """The wind from what the planner sees: between two plans on one nose heading (within STRAIGHT_RAD)
+    the ground displacement less the air displacement (airspeed along the heading) over the time between.
+
+    Each such pair is one sample; the estimate is their running mean with the newest weighted at least
+    WIND_GAIN (the wind drifts slowly). Zero until a sample (and always on the grid model, where there is
+    no wind).
+    """
+
+    STRAIGHT_RAD = 0.05
+    WIND_GAIN = 0.2
+
+    def __init__(self):
+        self.wind_mps = (0.0, 0.0)
+        self.samples = 0
+        self._last: tuple[float, float, float, float, float] | None = None
+
+    def update(self, t_s: float, east_m: float, north_m: float, heading_rad: float, airspeed_mps: float) -> None:
+        last, self._last = self._last, (t_s, east_m, north_m, heading_rad, airspeed_mps)
+        if last is None:
+            return
+        dt = t_s - last[0]
+        turn = abs((heading_rad - last[3] + math.pi) % (2.0 * math.pi) - math.pi)
+        if not (5.0 <= dt <= 300.0) or turn > self.STRAIGHT_RAD:
+            return
+        h = last[3] + 0.5 * ((heading_rad - last[3] + math.pi) % (2.0 * math.pi) - math.pi)
+        a = 0.5 * (airspeed_mps + last[4])
+        we = (east_m - last[1]) / dt - a * math.sin(h)
+        wn = (north_m - last[2]) / dt - a * math.cos(h)
+        self.samples += 1
+        g = max(1.0 / self.samples, self.WIND_GAIN)
+        self.wind_mps = (self.wind_mps[0] + g * (we - self.wind_mps[0]), self.wind_mps[1] + g * (wn - self.wind_mps[1]))
+
+
 class PosRateOptions(Options):
     horizon_steps: int = Field(8, ge=1, le=16, description="lattice steps per local plan")
     execute_steps: int = Field(3, ge=1, le=16, description="steps flown before planning again")
+    flying_horizon_steps: int = Field(5, ge=1, le=16, description="flying models: lattice steps per local plan "
+                                                                 "(each step samples the camera's sweep)")
+    flying_execute_steps: int = Field(2, ge=1, le=16, description="flying models: steps flown before planning again")
     step_m: float | None = Field(None, gt=0.0, description="length of a lattice step (default: the footprint side)")
     node_cap: int = Field(100_000, ge=0, description="node expansions per local plan (0: the greedy rollout)")
     turn_margin: float = Field(1.15, ge=1.0, le=3.0, description="turns are planned at this multiple of the radius")
@@ -422,6 +563,17 @@ class PosRateOptions(Options):
                                                   "given it is not found yet (its remaining weight scaled to 1)")
     adaptive: bool = Field(True, description="value a schedule knowing that a find at the first target sends the "
                                              "aircraft to the next at once")
+    camera: Literal["strapdown", "nadir"] = Field(
+        "strapdown", description="flying models: score what a strapdown camera sees from the bank of each step "
+                                 "(its footprint swings outside the turn), or a nadir footprint one cell wide")
+    bank_deg: float | None = Field(None, ge=10.0, le=45.0,
+                                   description="bank of the tightest planned turn (default: the flight model's "
+                                               "planning radius)")
+    cover_cells_per_step: float | None = Field(
+        None, gt=0.0, le=10.0, description="new cells the allocation expects per step's time (default: "
+                                           "COVER_EFFICIENCY; the camera sweep's 1.5 was worse under JSBSim)")
+    wind_aware: bool = Field(True, description="flying models: time transits and the allocation's legs at the "
+                                               "groundspeed of the wind estimated from the flown track")
     retarget_s: float = Field(60.0, ge=0.0, description="the target choice stands this long (unless a target "
                                                         "is found); the other targets are not scored in between")
     transit_replan_s: float = Field(90.0, gt=0.0)
@@ -442,8 +594,11 @@ class PosRate:
         self.stats = {"plans": 0, "local": 0, "transit": 0, "reposition": 0, "switches": 0, "expansions": 0,
                       "capped": 0}
         self.last_choices: list[int] | None = None
+        self.wind = WindEstimate()
         lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, True, 1, 10)
         lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, False, 1, 10)
+        lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, False, 1, 10,
+                       camera=(1.0, 0.4, 1.0))
 
     # --- geometry of this view ---
     def _lattice(self, view: View) -> tuple[np.ndarray, float, float, bool]:
@@ -452,19 +607,44 @@ class PosRate:
         grid_mode = lim.turn_radius_m <= 0.0
         if grid_mode:
             return LATTICE_FRACTIONS * 0.5 * math.pi, lim.grid.cell_m, lim.grid.cell_m / lim.airspeed_mps, True
-        step = self.options.step_m or lim.footprint_m
+        opts = self.options
+        step = opts.step_m or lim.footprint_m
         v = view.vehicle
         gs = max(v.groundspeed_mps, v.airspeed_mps, lim.airspeed_mps)
-        radius = self.options.turn_margin * lim.turn_radius_m * (gs / lim.airspeed_mps) ** 2
+        base = (lim.turn_radius_m if opts.bank_deg is None
+                else lim.airspeed_mps**2 / (G0_MPS2 * math.tan(math.radians(opts.bank_deg))))
+        radius = opts.turn_margin * base * (gs / lim.airspeed_mps) ** 2
         d_max = min(step / radius, MAX_FLYING_TURN_RAD)
         return LATTICE_FRACTIONS * d_max, step, step / lim.airspeed_mps, False
 
+    def _steps(self, grid_mode: bool) -> tuple[int, int]:
+        """(lattice steps per local plan, steps flown before planning again) for this flight model."""
+        o = self.options
+        if grid_mode:
+            return o.horizon_steps, o.execute_steps
+        return o.flying_horizon_steps, o.flying_execute_steps
+
+    def _camera(self, view: View) -> tuple[float, float, float] | None:
+        """(altitude, half field of view, airspeed) of the strapdown camera the lattice scores, or None."""
+        lim = view.limits
+        if self.options.camera != "strapdown" or lim.turn_radius_m <= 0.0 or lim.altitude_m <= 0.0:
+            return None
+        return lim.altitude_m, math.atan(0.5 * lim.footprint_m / lim.altitude_m), lim.airspeed_mps
+
+    def _leg_s(self, view: View, a, b) -> float:
+        """Flight time from point a to point b: wind-aware on a flying model (`wind_aware`), else at airspeed."""
+        wind = self.wind.wind_mps if self.options.wind_aware and view.limits.turn_radius_m > 0.0 else (0.0, 0.0)
+        return leg_time_s(b[0] - a[0], b[1] - a[1], view.limits.airspeed_mps, wind)
+
     def plan(self, view: View) -> Plan:
         self.stats["plans"] += 1
+        v = view.vehicle
+        if view.limits.turn_radius_m > 0.0:
+            self.wind.update(view.t_s, v.east_m, v.north_m, v.heading_rad, v.airspeed_mps)
         if not view.targets:
             return fly_home(view)
         deltas, step, dt, grid_mode = self._lattice(view)
-        horizon_s = self.options.horizon_steps * dt
+        horizon_s = self._steps(grid_mode)[0] * dt
         alive = {tv.target_id: tv for tv in view.targets}
         keep = (self._target in alive and tuple(sorted(alive)) == self._decided_ids
                 and view.t_s - self._decided_t_s < self.options.retarget_s)
@@ -512,7 +692,7 @@ class PosRate:
             inset = max(half - cell / 2, 0.0)
             aim = (min(max(v.east_m, ce - inset), ce + inset), min(max(v.north_m, cn - inset), cn + inset))
             before = t_arrive
-            t_arrive = view.t_s + math.hypot(aim[0] - v.east_m, aim[1] - v.north_m) / view.limits.airspeed_mps
+            t_arrive = view.t_s + self._leg_s(view, (v.east_m, v.north_m), aim)
             if abs(t_arrive - before) < 1.0:  # converged (at once when the aircraft is inside the square)
                 break
         return t_arrive - view.t_s, aim, (e, n)
@@ -545,8 +725,9 @@ class PosRate:
             centres[k] = scored[k][1]
         t_left = view.vehicle.time_left_s
         if lim.turn_radius_m > 0.0:  # a flying model still has to come home
-            t_left -= max(math.dist(centres[k], view.home) for k in alive) / lim.airspeed_mps
-        per_s = COVER_EFFICIENCY / dt
+            t_left -= max(self._leg_s(view, centres[k], view.home) for k in alive)
+        cover = self.options.cover_cells_per_step
+        per_s = (COVER_EFFICIENCY if cover is None else cover) / dt
 
         def found(cap, seconds):
             idx = np.clip((np.maximum(seconds, 0.0) * per_s).astype(np.int64), 0, len(cap) - 1)
@@ -561,7 +742,7 @@ class PosRate:
             for b in alive:
                 if b == a:
                     continue
-                t_ab = math.dist(centres[a], centres[b]) / lim.airspeed_mps
+                t_ab = self._leg_s(view, centres[a], centres[b])
                 early = 0.25 * t_left - t_a
                 got_a = found(caps[a], stay)
                 got_b = found(caps[b], span - stay - t_ab)  # b's share when a is left after the stay
@@ -584,14 +765,16 @@ class PosRate:
         opts = self.options
         v = view.vehicle
         grid = view.limits.grid
-        horizon = opts.horizon_steps
+        horizon, n_exec = self._steps(grid_mode)
         t_rep_rel = 0.5 * horizon * dt
         e, n = target.positions(view.t_s + t_rep_rel)
         e1, n1 = target.positions(view.t_s + t_rep_rel + 60.0)
         w = np.asarray(target.weights)
         tot = float(w.sum()) or 1.0
         drift = (float(np.dot(w, e1 - e)) / tot / 60.0, float(np.dot(w, n1 - n)) / tot / 60.0)
-        reach = horizon * step * math.sqrt(2.0) + grid.cell_m
+        camera = self._camera(view)
+        # a banked camera looks up to about its altitude times tan(bank + half field) past the track: 2 altitudes
+        reach = horizon * step * math.sqrt(2.0) + grid.cell_m + (2.0 * camera[0] if camera else 0.0)
         # The window on the flight grid's cells (the cells the sensor model and the grid model use).
         i0, j0 = grid.index(v.east_m - reach, v.north_m - reach)
         i1, j1 = grid.index(v.east_m + reach, v.north_m + reach)
@@ -605,7 +788,7 @@ class PosRate:
         x0, y0 = (grid.snap(v.east_m, v.north_m) if grid_mode else (v.east_m, v.north_m))
         choices, rate, expansions, capped = lattice_search(
             mass, (e0, n0), grid.cell_m, (x0, y0, v.heading_rad), deltas, step, view.limits.airspeed_mps,
-            grid_mode, horizon, opts.node_cap, drift, t_rep_rel)
+            grid_mode, horizon, opts.node_cap, drift, t_rep_rel, camera)
         self.stats["local"] += 1
         self.stats["expansions"] += expansions
         self.stats["capped"] += int(capped)
@@ -614,7 +797,7 @@ class PosRate:
             return self._reposition(view, target, grid_mode)
         wps: list[Waypoint] = []
         x, y, h, t = x0, y0, v.heading_rad, 0.0
-        n_exec = min(opts.execute_steps, horizon)
+        n_exec = min(n_exec, horizon)
         t_exec = 0.0
         for q, k in enumerate(choices):
             x, y, h, length, xm, ym = step_arc(x, y, h, float(deltas[k]), step, grid_mode, grid.cell_m)

@@ -15,7 +15,7 @@ import planners
 from cosim.geo import CellGrid
 from planners.base import Limits, TargetView, VehicleState, View
 from planners.iamsar import turn_violations
-from planners.posrate import LATTICE_FRACTIONS, lattice_search, path_rate
+from planners.posrate import CAMERA_SAMPLE_CELLS, LATTICE_FRACTIONS, lattice_search, path_rate
 
 GRID = CellGrid(100.0, 125_000.0)
 R_BANK = 18.0 ** 2 / (9.80665 * math.tan(math.radians(30.0)))
@@ -52,6 +52,59 @@ def test_lattice_search_finds_the_exhaustive_optimum(grid_mode):
                                      abs=1e-12), f"trial {trial}"
         pruned += expansions < sum(5 ** d for d in range(horizon))
     assert pruned >= 4  # the bound cuts on some instances
+
+
+CAMERA = (100.0, math.atan(0.5), 18.0)  # strapdown, 100 m up, a 100 m footprint level (half field 26.6 deg)
+
+
+def test_a_camera_step_sees_its_banked_footprint_outside_the_turn():
+    from planners.posrate import step_samples
+
+    # Straight: the mid and end points, as without a camera.
+    assert np.array_equal(step_samples(0.0, 100.0, 100.0, CAMERA), step_samples(0.0, 100.0, 100.0))
+    assert np.allclose(step_samples(0.0, 100.0, 100.0), [(0.0, 50.0, 0.5), (0.0, 100.0, 1.0)])
+    for delta in (0.3, 0.9, 1.5):
+        r = 100.0 / delta
+        bank = math.atan(18.0**2 / (9.80665 * r))
+        lo, hi = 100.0 * math.tan(bank - math.atan(0.5)), 100.0 * math.tan(bank + math.atan(0.5))
+        right = step_samples(delta, 100.0, 100.0, CAMERA)
+        # A right turn's centre is r to the east of the start (heading north); the banked camera looks out
+        # of the turn, so every sample lies between r + lo and r + hi from the centre, the far bin's centre
+        # (hi - its half width) included.
+        dist = np.hypot(right[:, 0] - r, right[:, 1])
+        n_lat = math.ceil((hi - lo) / 100.0)
+        width = (hi - lo) / n_lat
+        assert dist.min() == pytest.approx(r + lo + 0.5 * width, abs=1e-9)
+        assert dist.max() == pytest.approx(r + hi - 0.5 * width, abs=1e-9)
+        assert len(right) == n_lat * len(set(right[:, 2]))
+        # along the outermost bin's circle, consecutive samples at most CAMERA_SAMPLE_CELLS apart, the last at
+        # the end of the step
+        outer = right[np.isclose(dist, dist.max())]
+        gaps = np.hypot(*np.diff(np.vstack([[r - (r + hi - 0.5 * width), 0.0], outer[:, :2]]), axis=0).T)
+        assert gaps.max() <= CAMERA_SAMPLE_CELLS * 100.0 + 1e-9
+        assert outer[-1, 2] == 1.0
+        # the left turn is the mirror image
+        left = step_samples(-delta, 100.0, 100.0, CAMERA)
+        assert np.allclose(left[:, 0], -right[:, 0]) and np.allclose(left[:, 1:], right[:, 1:])
+
+
+def test_camera_lattice_search_finds_the_exhaustive_optimum():
+    rng = np.random.default_rng(8)
+    deltas = LATTICE_FRACTIONS * 1.5
+    for trial in range(8):
+        size, density = (9, 0.6) if trial % 2 else (15, 0.15)
+        mass = rng.random((size, size)) ** 4 * (rng.random((size, size)) < density)
+        origin = (-50.0 * size, -50.0 * size)
+        start = (float(rng.uniform(-60, 60)), float(rng.uniform(-60, 60)), float(rng.uniform(0, 2 * math.pi)))
+        drift = (float(rng.normal(0, 0.5)), float(rng.normal(0, 0.5)))
+        choices, rate, _, capped = lattice_search(mass, origin, 100.0, start, deltas, 100.0, 18.0, False, 4, 10**7,
+                                                  drift, 11.0, CAMERA)
+        assert not capped
+        assert path_rate(mass, origin, 100.0, start, deltas, choices, 100.0, 18.0, False, drift, 11.0, CAMERA) == \
+            pytest.approx(rate, abs=1e-12)
+        best = max(path_rate(mass, origin, 100.0, start, deltas, seq, 100.0, 18.0, False, drift, 11.0, CAMERA)
+                   for seq in itertools.product(range(5), repeat=4))
+        assert rate == pytest.approx(best, abs=1e-12), f"trial {trial}"
 
 
 def test_a_tiny_node_budget_returns_the_greedy_path_and_says_so():
@@ -96,8 +149,8 @@ def test_flying_plans_are_flyable_at_the_bank_limit():
     # The first leg starts on the aircraft's heading: prepend a point behind it to check the first turn too.
     behind = -200.0 * np.array([math.sin(heading), math.cos(heading)])
     assert turn_violations(np.vstack([behind, pts]), R_BANK) == []
-    assert len(plan.waypoints) == 2 * planner.options.horizon_steps
-    assert plan.replan_after_s == pytest.approx(planner.options.execute_steps * 100.0 / 18.0, rel=1e-3)
+    assert len(plan.waypoints) == 2 * planner.options.flying_horizon_steps
+    assert plan.replan_after_s == pytest.approx(planner.options.flying_execute_steps * 100.0 / 18.0, rel=1e-3)
 
 
 def test_grid_plans_move_to_neighbouring_cells_without_reversing():
@@ -259,3 +312,71 @@ def test_adaptive_schedules_are_worth_at_least_the_plain_split_and_values_are_pr
     for k in got[True]:
         assert got[True][k] >= got[False][k] - 1e-12
         assert 0.0 <= got[True][k] <= 2.0 * (1.0 + EARLY_WEIGHT) + 1e-9
+
+
+def test_leg_times_in_wind_are_the_closed_forms():
+    from planners.posrate import leg_time_s
+
+    assert leg_time_s(3000.0, 4000.0, 18.0) == pytest.approx(5000.0 / 18.0)
+    assert leg_time_s(0.0, 1000.0, 18.0, (0.0, 5.0)) == pytest.approx(1000.0 / 23.0)  # tailwind
+    assert leg_time_s(0.0, 1000.0, 18.0, (0.0, -5.0)) == pytest.approx(1000.0 / 13.0)  # headwind
+    assert leg_time_s(1000.0, 0.0, 18.0, (0.0, 5.0)) == pytest.approx(1000.0 / math.sqrt(18.0**2 - 25.0))  # cross
+    assert leg_time_s(0.0, 1000.0, 18.0, (0.0, -20.0)) == pytest.approx(1000.0 / 1.8)  # no headway: a tenth
+    # any direction: the air vector (ground velocity less the wind) has the airspeed
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        de, dn = rng.normal(0, 1000, 2)
+        w = tuple(rng.normal(0, 5, 2))
+        t = leg_time_s(de, dn, 18.0, w)
+        assert math.hypot(de / t - w[0], dn / t - w[1]) == pytest.approx(18.0, rel=1e-9)
+
+
+def test_the_wind_is_recovered_from_straight_legs_and_turns_are_skipped():
+    from planners.posrate import WindEstimate
+
+    wind = (4.0, -2.5)
+    est = WindEstimate()
+    x = y = t = 0.0
+    rng = np.random.default_rng(13)
+    for leg in range(6):
+        h = float(rng.uniform(0, 2 * math.pi))
+        for _ in range(4):  # a plan every 17 s on one heading: each pair after the first is a sample
+            est.update(t, x, y, h, 18.0)
+            x += 17.0 * (18.0 * math.sin(h) + wind[0])
+            y += 17.0 * (18.0 * math.cos(h) + wind[1])
+            t += 17.0
+        assert est.wind_mps == pytest.approx(wind, abs=1e-9)
+    samples = est.samples
+    est.update(t, x + 500.0, y, 1.0, 18.0)  # a turn since the last plan: not a sample
+    est.update(t + 17.0, x + 900.0, y, 2.0, 18.0)
+    assert est.samples == samples and est.wind_mps == pytest.approx(wind, abs=1e-9)
+
+
+def test_transit_is_timed_at_the_groundspeed_of_the_estimated_wind():
+    far = cloud(0, (0.0, 9000.0), 300.0, seed=3)
+    times = []
+    for wind in ((0.0, 0.0), (0.0, 6.0), (0.0, -6.0)):
+        planner = planners.make("pos-rate")
+        planner.wind.wind_mps = wind
+        v = view([far], uav=(0.0, 0.0))
+        transit_s, aim, _ = planner._transit(v, far)
+        assert transit_s == pytest.approx(math.hypot(*aim) / (18.0 + wind[1]), rel=1e-9)
+        times.append(transit_s)
+    assert times[1] < times[0] < times[2]
+    # the grid model has no wind: its legs are at airspeed whatever the estimate says
+    planner = planners.make("pos-rate")
+    planner.wind.wind_mps = (0.0, 6.0)
+    transit_s, aim, _ = planner._transit(view([far], turn_radius=0.0), far)
+    assert transit_s == pytest.approx(math.hypot(*aim) / 18.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [21, 22, 23, 24])
+def test_flying_plans_with_the_camera_sweep_are_flyable_at_the_bank_limit(seed):
+    rng = np.random.default_rng(seed)
+    target = cloud(0, tuple(rng.uniform(-400, 400, 2)), float(rng.uniform(150, 500)), seed=seed)
+    heading = float(rng.uniform(0, 2 * math.pi))
+    plan = planners.make("pos-rate").plan(view([target], heading=heading))
+    assert plan.label.startswith("local target 0")
+    pts = np.array([(0.0, 0.0)] + [(w.east_m, w.north_m) for w in plan.waypoints])
+    behind = -200.0 * np.array([math.sin(heading), math.cos(heading)])
+    assert turn_violations(np.vstack([behind, pts]), R_BANK) == []
