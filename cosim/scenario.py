@@ -658,6 +658,8 @@ def with_setting(scenario: "Scenario", key: str, value, option: str = "--sweep",
     data = scenario.model_dump(mode="python", exclude_none=False)
     node = data
     for i, part in enumerate(parts[:-1]):
+        if parts[:i] == ["search", "options"] and isinstance(node, dict) and part not in node:
+            node[part] = {}  # a planner's options table the file lacks (the planner checks its keys)
         if not isinstance(node, dict) or part not in node or not isinstance(node[part], dict):
             raise ScenarioError(scenario.source, f"{option} {key}",
                                 f"'{'.'.join(parts[:i + 1])}' is not a table of the scenario")

@@ -136,11 +136,32 @@ def test_set_reads_values_as_the_toml_file_would(spec, key, value):
     assert str(node) == value
 
 
+def test_set_and_sweep_reach_a_planners_options_the_file_does_not_have():
+    # [search.options.<planner>] is a table per planner: a key of one the file lacks makes the table (the
+    # planner checks the key: tested below), so a variant needs no copy of the scenario
+    from cosim import scenario
+
+    sc = scenario.load("paper-20km")
+    assert "pos-rate" not in sc.search.options
+    k, v, raw = scenario.parse_set("search.options.pos-rate.wind_aware=false")
+    got = scenario.with_setting(sc, k, v, option="--set", raw=raw)
+    assert got.search.options["pos-rate"] == {"wind_aware": False}
+    assert got.search.planner_options("pos-rate")["wind_aware"] is False
+    assert sc.search.options == {}  # the loaded scenario is left as it was
+    swept = [scenario.with_setting(sc, key, value, raw=r)
+             for key, value, r in [("search.options.bnb50.node_cap", 1000, "1000")]]
+    assert swept[0].search.options["bnb50"] == {"node_cap": 1000}
+
+
 SET_BAD = {
     "unknown key": ("uav.endurance=600", "--set uav.endurance", "endurance_s"),
     "unknown table": ("uavv.x=1", "--set uavv.x", "not a table"),
     "wrong value": ("forcing.turbulence=stormy", "--set forcing.turbulence", "severe"),
     "no value": ("uav.endurance_s", "--set", "KEY=VALUE"),
+    "unknown planner option": ("search.options.spiral.bogus=1", "--set search.options.spiral.bogus", "allowed:"),
+    "option of no planner": ("search.options.nosuch.x=1", "--set search.options.nosuch", "known planners"),
+    "below the options table": ("search.options.spiral.a.b=1", "--set search.options.spiral.a.b",
+                                "not a table"),
 }
 
 
