@@ -202,13 +202,18 @@ class Variant:
         return hashlib.sha256(json.dumps(dump, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def _toml_text(value) -> str:
+    """A swept value as the label (and the `--set` it becomes) shows it: booleans as TOML writes them."""
+    return ("true" if value else "false") if isinstance(value, bool) else str(value)
+
+
 def make_variants(scenarios: list[Scenario], sweeps: list[str] | None = None) -> list[Variant]:
     variants = [Variant(sc, "") for sc in scenarios]
     for spec in sweeps or []:
         key, values = parse_sweep(spec)
         raws = [t.strip() for t in spec.partition("=")[2].split(",") if t.strip()]  # as typed, for text keys
         variants = [Variant(with_setting(v.scenario, key, val, raw=raw),
-                            ";".join(filter(None, [v.label, f"{key}={val}"])))
+                            ";".join(filter(None, [v.label, f"{key}={_toml_text(val)}"])))
                     for v in variants for val, raw in zip(values, raws)]
     seen = set()
     for v in variants:

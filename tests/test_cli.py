@@ -151,6 +151,12 @@ def test_set_and_sweep_reach_a_planners_options_the_file_does_not_have():
     swept = [scenario.with_setting(sc, key, value, raw=r)
              for key, value, r in [("search.options.bnb50.node_cap", 1000, "1000")]]
     assert swept[0].search.options["bnb50"] == {"node_cap": 1000}
+    from cosim.campaign import make_variants
+
+    variants = make_variants([sc], ["search.options.pos-rate.wind_aware=false,true"])
+    assert [v.label for v in variants] == ["search.options.pos-rate.wind_aware=false",
+                                           "search.options.pos-rate.wind_aware=true"]
+    assert [v.scenario.search.options["pos-rate"]["wind_aware"] for v in variants] == [False, True]
 
 
 SET_BAD = {
