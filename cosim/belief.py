@@ -8,7 +8,13 @@ POC' = POC (1 - POD) / (1 - POS) once renormalised. A find retires that target's
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from cosim.jit import jit
+
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def centroid(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
@@ -47,14 +53,34 @@ def mass_in_square(east_m, north_m, weights, centre_e, centre_n, half_side_m) ->
     return float(weights[inside].sum())
 
 
+@jit()
+def _grid_sum(east_m, north_m, weights, e0_m, n0_m, cell_m, nx, ny):
+    """probability_grid's one pass: each particle's cell, its weight added in particle order (as np.add.at)."""
+    grid = np.zeros(ny * nx)
+    for k in range(east_m.shape[0]):
+        fi = math.floor((east_m[k] - e0_m) / cell_m)
+        fj = math.floor((north_m[k] - n0_m) / cell_m)
+        if fi >= 0 and fi < nx and fj >= 0 and fj < ny:  # (a NaN position fails every comparison)
+            grid[int(fj) * nx + int(fi)] += weights[k]
+    return grid.reshape(ny, nx)
+
+
 def probability_grid(east_m, north_m, weights, e0_m: float, n0_m: float, cell_m: float, nx: int, ny: int
                      ) -> np.ndarray:
-    """Weight per cell on a grid with south-west corner (e0, n0); array [j_north, i_east]."""
+    """Weight per cell on a grid with south-west corner (e0, n0); array [j_north, i_east].
+
+    Compiled (the planners call it every plan): one pass in the positions' own precision (float32 rows stay
+    float32, as numpy computes them), the same sums as the numpy formulation, bit for bit."""
+    east_m, north_m = np.asarray(east_m), np.asarray(north_m)
+    w = np.asarray(weights, dtype=float)
+    if east_m.dtype in _KERNEL_DTYPES and north_m.dtype == east_m.dtype and east_m.shape == w.shape:
+        t = east_m.dtype.type
+        return _grid_sum(east_m, north_m, w, t(e0_m), t(n0_m), t(cell_m), int(nx), int(ny))
     i = np.floor((east_m - e0_m) / cell_m).astype(np.int64)
     j = np.floor((north_m - n0_m) / cell_m).astype(np.int64)
     ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
     grid = np.zeros(ny * nx)
-    np.add.at(grid, j[ok] * nx + i[ok], weights[ok])
+    np.add.at(grid, j[ok] * nx + i[ok], w[ok])
     return grid.reshape(ny, nx)
 
 

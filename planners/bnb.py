@@ -291,12 +291,48 @@ def eta_square_binned(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarr
     """
     w = weights if float(weights.sum()) > 0.0 else np.ones_like(weights)
     ce, cn = belief.centroid(east_m, north_m, w)
-    d = np.maximum(np.abs(east_m - ce), np.abs(north_m - cn))
     # Stray or undefined positions go in one far bin: they can only make the square larger.
     far_bins = 1e6
+    e, n, w = np.asarray(east_m), np.asarray(north_m), np.asarray(w, dtype=float)
+    if e.dtype in _FLOAT_DTYPES and n.dtype == e.dtype and e.shape == w.shape:
+        t = e.dtype.type  # the positions' own precision, as numpy computes with them
+        k = _chebyshev_bin(e, n, w, t(ce), t(cn), t(bin_m), t(far_bins), float(eta))
+        return ce, cn, (k + 1) * bin_m
+    d = np.maximum(np.abs(e - ce), np.abs(n - cn))
     cum = np.cumsum(np.bincount(np.fmin(d / bin_m, far_bins).astype(np.int64), weights=w))
     k = int(np.searchsorted(cum, eta * cum[-1] * (1.0 - 1e-12)))
     return ce, cn, (k + 1) * bin_m
+
+
+_FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+@jit()
+def _chebyshev_bin(east_m, north_m, w, ce, cn, bin_m, far_bins, eta):
+    """eta_square_binned's histogram in one compiled pass: the first bin of Chebyshev distance from (ce, cn)
+    at which the weight summed outwards reaches eta of the total (the numpy formulation's bincount, cumsum
+    and searchsorted, summed in the same order: the same bin)."""
+    n = east_m.shape[0]
+    bins = np.empty(n, np.int64)
+    top = 0
+    for k in range(n):
+        b = max(abs(east_m[k] - ce), abs(north_m[k] - cn)) / bin_m
+        b = far_bins if math.isnan(b) else min(b, far_bins)  # (np.fmin: a NaN distance goes to the far bin)
+        bins[k] = int(b)
+        top = max(top, bins[k])
+    weight = np.zeros(top + 1)
+    for k in range(n):
+        weight[bins[k]] += w[k]
+    total = 0.0
+    for b in range(top + 1):
+        total += weight[b]
+    threshold = eta * total * (1.0 - 1e-12)
+    cum = 0.0
+    for b in range(top + 1):
+        cum += weight[b]
+        if cum >= threshold:
+            return b
+    return top + 1
 
 
 @register

@@ -68,3 +68,36 @@ def test_centroid_is_weighted():
     e = np.array([0.0, 10.0])
     n = np.array([0.0, 0.0])
     assert centroid(e, n, np.array([1.0, 3.0])) == (7.5, 0.0)
+
+
+def _numpy_probability_grid(east_m, north_m, weights, e0_m, n0_m, cell_m, nx, ny):
+    """The numpy formulation the compiled probability_grid replaced."""
+    with np.errstate(invalid="ignore"):
+        i = np.floor((east_m - e0_m) / cell_m).astype(np.int64)
+        j = np.floor((north_m - n0_m) / cell_m).astype(np.int64)
+    ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    grid = np.zeros(ny * nx)
+    np.add.at(grid, j[ok] * nx + i[ok], weights[ok])
+    return grid.reshape(ny, nx)
+
+
+def test_probability_grid_is_the_numpy_sum_bit_for_bit():
+    # random clouds, windows partly off the cloud, float32 and float64 positions, NaN and infinite strays
+    from cosim.belief import probability_grid
+
+    rng = np.random.default_rng(21)
+    for trial in range(120):
+        size = int(rng.integers(1, 20_000))
+        e = rng.normal(rng.uniform(-3000, 3000), rng.uniform(1, 2000), size)
+        n = rng.normal(0.0, rng.uniform(1, 2000), size)
+        e[rng.integers(0, size, 2)] = np.nan
+        n[rng.integers(0, size, 1)] = np.inf
+        if trial % 2:
+            e, n = e.astype(np.float32), n.astype(np.float32)
+        w = rng.random(size) / size
+        args = (float(rng.uniform(-4000, 0)), float(rng.uniform(-4000, 0)), float(rng.choice([25.0, 37.5, 100.0])),
+                int(rng.integers(1, 120)), int(rng.integers(1, 120)))
+        got = probability_grid(e, n, w, *args)
+        assert got.shape == (args[4], args[3])
+        assert np.array_equal(got, _numpy_probability_grid(e, n, w, *args))
+    assert probability_grid(np.array([50.0]), np.array([150.0]), np.array([0.3]), 0.0, 0.0, 100.0, 2, 2)[1, 0] == 0.3

@@ -457,3 +457,36 @@ def test_a_searched_out_target_still_gets_a_plan(name):
     dead = TargetView(0, np.zeros_like(target.weights), target.positions_at)
     for uav in [(0.0, 0.0), (1000.0, 2000.0)]:
         assert planners.make(name).plan(view([dead], uav_m=uav)).waypoints
+
+
+def test_eta_square_binned_is_the_numpy_histogram_bit_for_bit():
+    # the compiled histogram against the bincount / cumsum / searchsorted it replaced, float32 and float64,
+    # with NaN strays (the far bin) and all-zero weights (the plain mean and unit weights)
+    from cosim import belief
+    from planners.bnb import eta_square_binned
+
+    def numpy_version(east_m, north_m, weights, eta, bin_m):
+        w = weights if float(weights.sum()) > 0.0 else np.ones_like(weights)
+        ce, cn = belief.centroid(east_m, north_m, w)
+        d = np.maximum(np.abs(east_m - ce), np.abs(north_m - cn))
+        cum = np.cumsum(np.bincount(np.fmin(d / bin_m, 1e6).astype(np.int64), weights=w))
+        return ce, cn, (int(np.searchsorted(cum, eta * cum[-1] * (1.0 - 1e-12))) + 1) * bin_m
+
+    rng = np.random.default_rng(22)
+    for trial in range(150):
+        size = int(rng.integers(1, 20_000))
+        e = rng.normal(rng.uniform(-3000, 3000), rng.uniform(1, 2000), size)
+        n = rng.normal(0.0, rng.uniform(1, 2000), size)
+        if trial % 3 == 0:
+            e[rng.integers(0, size, 2)] = np.nan
+        if trial % 2:
+            e, n = e.astype(np.float32), n.astype(np.float32)
+        w = np.zeros(size) if trial % 10 == 0 else rng.random(size) / size
+        eta, bin_m = float(rng.uniform(0.5, 0.999)), float(rng.choice([25.0, 100.0]))
+        if trial % 3 == 0:  # (a NaN position makes the centroid NaN: every distance then goes to the far bin)
+            with np.errstate(invalid="ignore"):
+                want = numpy_version(e, n, w, eta, bin_m)
+        else:
+            want = numpy_version(e, n, w, eta, bin_m)
+        got = eta_square_binned(e, n, w, eta, bin_m)
+        assert got[2] == want[2] and (got[:2] == want[:2] or np.isnan(want[0]))
