@@ -183,14 +183,27 @@ def step_samples(delta: float, step_m: float, cell_m: float, camera: tuple[float
     return np.array(out, dtype=np.float64)
 
 
-def _sample_tables(deltas: np.ndarray, step_m: float, cell_m: float, camera) -> tuple[np.ndarray, np.ndarray]:
-    """Every heading change's `step_samples`, padded: (samples [k, q, (east, north, fraction)], counts [k])."""
-    rows = [step_samples(float(d), step_m, cell_m, camera) for d in deltas]
-    width = max(len(r) for r in rows)
-    samp = np.zeros((len(rows), width, 3))
-    for k, r in enumerate(rows):
-        samp[k, :len(r)] = r
-    return samp, np.array([len(r) for r in rows], dtype=np.int64)
+def _sample_tables(deltas: np.ndarray, step_m: float, cell_m: float, camera) -> tuple[np.ndarray, np.ndarray, float]:
+    """Every heading change's `step_samples`, padded: (samples [k, q, (east, north, fraction)], counts [k], the
+    farthest sample's distance from its step's start). A plan's lattice uses the same few tables every time:
+    they are made once per process (`_SAMPLE_TABLES`; the search only reads them)."""
+    key = (np.asarray(deltas, dtype=np.float64).tobytes(), step_m, cell_m, camera)
+    got = _SAMPLE_TABLES.get(key)
+    if got is None:
+        rows = [step_samples(float(d), step_m, cell_m, camera) for d in deltas]
+        width = max(len(r) for r in rows)
+        samp = np.zeros((len(rows), width, 3))
+        for k, r in enumerate(rows):
+            samp[k, :len(r)] = r
+        nsamp = np.array([len(r) for r in rows], dtype=np.int64)
+        reach = float(max(np.hypot(samp[k, :nsamp[k], 0], samp[k, :nsamp[k], 1]).max() for k in range(len(rows))))
+        if len(_SAMPLE_TABLES) > 64:
+            _SAMPLE_TABLES.clear()
+        got = _SAMPLE_TABLES[key] = (samp, nsamp, reach)
+    return got
+
+
+_SAMPLE_TABLES: dict = {}
 
 
 def _sample_world(x: float, y: float, h: float, row) -> tuple[float, float]:
@@ -436,8 +449,11 @@ def frontier_weighted(mass: np.ndarray, bonus: float, depleted: float = 0.25) ->
     instead of leaving unsearched holes that cost a return later. The window's own border is not an edge:
     the grid is extended by its edge values.
     """
-    padded = np.pad(mass, 1, mode="edge")
     ny, nx = mass.shape
+    padded = np.empty((ny + 2, nx + 2))  # np.pad(mass, 1, mode="edge"), without its Python overhead
+    padded[1:-1, 1:-1] = mass
+    padded[0, 1:-1], padded[-1, 1:-1] = mass[0], mass[-1]
+    padded[:, 0], padded[:, -1] = padded[:, 1], padded[:, -2]
     low = np.zeros(mass.shape)
     for dj in (-1, 0, 1):
         for di in (-1, 0, 1):
@@ -457,10 +473,10 @@ def lattice_search(mass: np.ndarray, origin_m: tuple[float, float], cell_m: floa
     """
     mass = np.ascontiguousarray(mass, dtype=np.float64)
     deltas = np.asarray(deltas, dtype=np.float64)
-    samp, nsamp = _sample_tables(deltas, float(step_m), float(cell_m), None if grid_mode else camera)
+    samp, nsamp, reach = _sample_tables(deltas, float(step_m), float(cell_m),
+                                        None if grid_mode or camera is None else tuple(float(v) for v in camera))
     # q steps on, a sample lies within (q - 1) steps plus its own distance from its step's start
-    offset = float(max(np.hypot(samp[k, :nsamp[k], 0], samp[k, :nsamp[k], 1]).max() for k in range(len(deltas))))
-    offset -= float(step_m)
+    offset = reach - float(step_m)
     choices, rate, expansions, capped = _lattice_bnb(
         mass, reach_bounds(mass, cell_m, step_m, speed_mps, grid_mode, horizon, drift_mps, samp.shape[1],
                            max(offset, 0.0)),

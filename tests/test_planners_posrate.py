@@ -380,3 +380,19 @@ def test_flying_plans_with_the_camera_sweep_are_flyable_at_the_bank_limit(seed):
     pts = np.array([(0.0, 0.0)] + [(w.east_m, w.north_m) for w in plan.waypoints])
     behind = -200.0 * np.array([math.sin(heading), math.cos(heading)])
     assert turn_violations(np.vstack([behind, pts]), R_BANK) == []
+
+
+def test_frontier_weighted_pads_as_numpy_edge_mode():
+    # the hand-made edge padding against np.pad(mode="edge") on random windows, 1 x 1 to 9 x 7
+    from planners.posrate import frontier_weighted
+
+    rng = np.random.default_rng(31)
+    for shape in [(1, 1), (1, 5), (4, 1), (9, 7), (3, 3)]:
+        mass = rng.random(shape) * (rng.random(shape) < 0.6)
+        padded = np.pad(mass, 1, mode="edge")
+        low = np.zeros(shape)
+        for dj in (-1, 0, 1):
+            for di in (-1, 0, 1):
+                if di or dj:
+                    low += padded[1 + dj:1 + dj + shape[0], 1 + di:1 + di + shape[1]] < 0.25 * mass
+        assert np.array_equal(frontier_weighted(mass, 2.0), mass * (1.0 + 2.0 * low / 8.0))
