@@ -307,6 +307,15 @@ def eta_square_binned(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarr
 _FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
+def warm_belief_kernels() -> None:
+    """Load (or compile) the belief kernels every plan uses, for the drift's float32 positions and float64
+    ones, once per process in a planner's constructor rather than inside its first timed plan()."""
+    for dtype in _FLOAT_DTYPES:
+        e = np.zeros(1, dtype=dtype)
+        belief.probability_grid(e, e, np.ones(1), 0.0, 0.0, 1.0, 1, 1)
+        eta_square_binned(e, e, np.ones(1), 0.5, 1.0)
+
+
 @jit()
 def _chebyshev_bin(east_m, north_m, w, ce, cn, bin_m, far_bins, eta):
     """eta_square_binned's histogram in one compiled pass: the first bin of Chebyshev distance from (ce, cn)
@@ -354,6 +363,7 @@ class BranchAndBound:
         # Load (or compile) the kernel now, once per process, rather than inside the first timed plan():
         # about 0.5 s from numba's disk cache, several seconds when the cache has to be built.
         local_path(np.zeros((2, 2)), (0, 0), 1)
+        warm_belief_kernels()
 
     def plan(self, view: View) -> Plan:
         self.stats["plans"] += 1

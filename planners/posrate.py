@@ -75,7 +75,7 @@ from cosim import belief
 from cosim.jit import jit
 from planners import register
 from planners.base import Options, Plan, TargetView, View, Waypoint
-from planners.bnb import eta_square_binned
+from planners.bnb import eta_square_binned, warm_belief_kernels
 from planners.common import fly_home, intercept, waypoint
 
 LATTICE_FRACTIONS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # heading changes per step, times D
@@ -615,6 +615,7 @@ class PosRate:
         lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, False, 1, 10)
         lattice_search(np.zeros((2, 2)), (0.0, 0.0), 1.0, (0.5, 0.5, 0.0), LATTICE_FRACTIONS, 1.0, 1.0, False, 1, 10,
                        camera=(1.0, 0.4, 1.0))
+        warm_belief_kernels()
 
     # --- geometry of this view ---
     def _lattice(self, view: View) -> tuple[np.ndarray, float, float, bool]:
