@@ -546,6 +546,15 @@ def test_a_live_link_numbers_its_own_frames_so_a_ground_station_sees_no_loss():
 
     port = free_udp_port()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    # Room for every frame of the test in the socket's receive queue: on a loaded machine the reader thread
+    # can be kept off a core for longer than the default queue (some 200 datagrams) lasts, and the kernel's
+    # drops would look like the numbering gaps this test looks for. SO_RCVBUFFORCE (root) passes the cap.
+    for option in (getattr(socket, "SO_RCVBUFFORCE", 33), socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, 1 << 24)
+            break
+        except OSError:
+            continue
     sock.bind(("127.0.0.1", port))
     sock.settimeout(0.2)
     got: list[bytes] = []
@@ -582,7 +591,8 @@ def test_a_live_link_numbers_its_own_frames_so_a_ground_station_sees_no_loss():
     assert len(seqs) > 300
     assert layer.vehicle.stats["tx"] > len(seqs) + 20  # frames the live link never saw were sent
     assert seqs[0] == 0
-    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:]))
+    gaps = [(i, a, b) for i, (a, b) in enumerate(zip(seqs, seqs[1:])) if (b - a) % 256 != 1]
+    assert not gaps, f"{len(gaps)} gaps in {len(seqs)} frames (index, seq, next seq): {gaps[:5]}"
 
 
 # -- MAVProxy (installed separately with --no-deps; skipped when absent) ------------------------------------------
