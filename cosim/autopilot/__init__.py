@@ -50,8 +50,8 @@ from typing import NamedTuple
 
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint
-from cosim.autopilot.guidance import (AIRSPEED_LIMITS, G_XTRACK, GUIDE_STATE_SIZE, P_BANK_LIM, L1Params,
-                                     SetpointShaper, TecsParams, _guide, altitude_limits, guide_params)
+from cosim.autopilot.guidance import (AIRSPEED_LIMITS, G_XTRACK, GUIDE_STATE_SIZE, L1Params, SetpointShaper,
+                                     TecsParams, _guide, altitude_limits, guide_params)
 from cosim.autopilot.navigator import LOITER_RADIUS_M, Navigator, NavSetpoint
 from cosim.autopilot.params import Param, ParamTable
 
@@ -94,8 +94,8 @@ class Autopilot:
         self.battery = battery
         self.home = (float(home[0]), float(home[1]))
         self.area_half_size_m = area_half_size_m
-        self._limits = limits
         self.l1 = replace(l1, bank_max_rad=min(l1.bank_max_rad, limits.bank_max_rad))
+        self.limits = limits
         self.navigator = Navigator(altitude_m, self.home[0], self.home[1], loiter_radius_m)
         self.commander = _cmd.Commander()
         # the compiled guidance step's state (guidance.G_*): speed filter, TECS integrators, cross-track error
@@ -119,16 +119,7 @@ class Autopilot:
     @l1.setter
     def l1(self, l1: L1Params) -> None:
         self._l1 = l1  # the compiled guidance step reads its parameters from an array: it follows here
-        self._guide_p = guide_params(l1, self._limits.bank_max_rad, SPEED_FILTER_OMEGA, VDOT_TAU_S)
-
-    @property
-    def limits(self) -> AttitudeLimits:
-        return self._limits
-
-    @limits.setter
-    def limits(self, limits: AttitudeLimits) -> None:
-        self._limits = limits
-        self._guide_p[P_BANK_LIM] = limits.bank_max_rad
+        self._guide_p = guide_params(l1, SPEED_FILTER_OMEGA, VDOT_TAU_S)
 
     @property
     def tecs_params(self) -> TecsParams:
@@ -246,13 +237,19 @@ class Autopilot:
         st = nav.steady()
         if st is None or (mode == _cmd.AUTO and nav.complete):
             return None
-        wanted = nav.speed_mps
-        if mode == _cmd.RTL and self.rtl_airspeed_mps is not None:
-            wanted = self.rtl_airspeed_mps
-        v_sp = self.cruise_airspeed_mps if wanted is None else min(max(wanted, AIRSPEED_MIN_MPS), AIRSPEED_MAX_MPS)
         self.setpoint = st[0]
-        self.airspeed_mps = v_sp
+        v_sp = self._airspeed_setpoint(mode)
         return st[0], st[1], st[2], float(v_sp)
+
+    def _airspeed_setpoint(self, mode: str) -> float:
+        """DO_CHANGE_SPEED's airspeed within what the airframe flies, the best-range return speed in RTL, else the
+        cruise speed; recorded as `airspeed_mps`."""
+        wanted = self.navigator.speed_mps
+        if mode == _cmd.RTL and self.rtl_airspeed_mps is not None:
+            wanted = self.rtl_airspeed_mps  # the speed the return's energy was planned for (faster into a headwind)
+        v_sp = self.cruise_airspeed_mps if wanted is None else min(max(wanted, AIRSPEED_MIN_MPS), AIRSPEED_MAX_MPS)
+        self.airspeed_mps = v_sp
+        return v_sp
 
     @property
     def crosstrack_m(self) -> float:
@@ -280,12 +277,8 @@ class Autopilot:
         sp, reached = nav.update(s.east_m, s.north_m, s.t_s, l1_m)
         self.setpoint = sp
         # DO_CHANGE_SPEED: the shaper ramps TECS to the new setpoint, within what the airframe flies
-        wanted = nav.speed_mps
         mode = cmd.mode
-        if mode == _cmd.RTL and self.rtl_airspeed_mps is not None:
-            wanted = self.rtl_airspeed_mps  # the speed the return's energy was planned for (faster into a headwind)
-        v_sp = self.cruise_airspeed_mps if wanted is None else min(max(wanted, AIRSPEED_MIN_MPS), AIRSPEED_MAX_MPS)
-        self.airspeed_mps = v_sp
+        v_sp = self._airspeed_setpoint(mode)
         if mode == _cmd.AUTO and nav.complete:
             cmd.request(_cmd.LOITER, "autopilot")
         # jerk-limited setpoints; with the motor stopped the altitude setpoint is the surface (a glide)
@@ -295,7 +288,7 @@ class Autopilot:
         bank, pitch, thr = _guide(self._g, self._guide_p, self._tecs_arr, sp.kind != "track", float(sp.prev_e),
                                   float(sp.prev_n), float(sp.next_e), float(sp.next_n), float(sp.radius_m),
                                   float(sp.direction), float(h_ref), float(hdot_ff), float(v_ref), float(vdot_ff),
-                                  self._limits.bank_max_rad,
+                                  self.limits.bank_max_rad,
                                   0.0 if self.motor_off else -1.0, dt_s,
                                   0.0 if accel_x_mps2 is None else accel_x_mps2, accel_x_mps2 is not None, *s)
         return AttitudeSetpoint(bank, pitch, thr), reached

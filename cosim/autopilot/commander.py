@@ -174,10 +174,14 @@ class Commander:
         """`health` from the values, for the flight models' every-tick call: a healthy sample with no timer
         running (the usual case) is decided without building the Health sample; the result is the same."""
         if (finite and not wet and alt_agl_m > 0.0 and ALPHA_MIN_RAD <= alpha_rad <= ALPHA_MAX_RAD
-                and abs(roll_rate_rps) <= ROLL_RATE_MAX_RPS and self.failure is None
-                and not (self._timers.alpha_s or self._timers.roll_rate_s)):
+                and abs(roll_rate_rps) <= ROLL_RATE_MAX_RPS and self.failure is None and not self.timers_running):
             return None
         return self.health(Health(alt_agl_m, wet, alpha_rad, roll_rate_rps, finite), dt_s)
+
+    @property
+    def timers_running(self) -> bool:
+        """A stall/spin timer is counting (a tick with one running is decided by `health`)."""
+        return bool(self._timers.alpha_s or self._timers.roll_rate_s)
 
     def _fail(self, failure: str) -> None:
         if self.battery_empty_s is not None:
@@ -197,15 +201,20 @@ class Commander:
             self._home_km = home_distance_m / 1000.0
             self._fail(failure)
 
+    def record_tick(self, t_s: float, home_distance_m: float) -> None:
+        """What every tick records: its time (for the requests' log) and the distance home (for the reasons).
+        `failsafes` does it; the compiled tick (cosim.autopilot.step), which found nothing to decide, too."""
+        self.t_s = t_s
+        self._home_km = home_distance_m / 1000.0
+
     def failsafes(self, t_s: float, east_m: float, north_m: float, home: tuple[float, float],
                   area_half_size_m: float | None, energy_left_wh: float, ret, reserve_wh: float, margin: float,
                   home_accept_m: float) -> str | None:
         """Check the failsafes and the end conditions; returns the failsafe source when it asks for RTL now.
 
         `ret` is the energy.ReturnPlan from here (None: no battery model)."""
-        self.t_s = t_s
         d_now = math.hypot(east_m - home[0], north_m - home[1])
-        self._home_km = d_now / 1000.0
+        self.record_tick(t_s, d_now)
         if self.end_reason is not None or self.battery_empty_s is not None:
             return None  # gliding down: the surface ends it
         mode = self._mode

@@ -232,11 +232,7 @@ class GpsImuKalman:
         predicts over the fix interval with the interval's mean acceleration (the same kinematics) before
         the updates; the barometer samples of the interval are averaged into one update (sigma / sqrt(k)).
         """
-        i = self._zi  # AHRS (3), accelerometer (3), barometer, pitot
-        if i + 8 <= len(self._z):
-            self._zi = i + 8
-        else:
-            i = self._take(8)
+        i = self._take(8)  # AHRS (3), accelerometer (3), barometer, pitot
         first = not self._init
         f0, f1, f2 = imu_body_mps2
         # accel_x_mps2: the accelerometer's body-x reading, for TECS's speed rate

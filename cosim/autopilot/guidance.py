@@ -269,14 +269,14 @@ GUIDE_STATE_SIZE = 7
 
 
 # The guidance step's parameters, in one array (index names): L1's period, damping and bank limit, the
-# loiter's course time constant, the bank limit of the attitude setpoint, the speed filter's omega and the
-# speed rate's low-pass time constant.
-P_PERIOD, P_DAMPING, P_L1_BANK, P_LOITER_TAU, P_BANK_LIM, P_OMEGA, P_VDOT_TAU = range(7)
+# loiter's course time constant, the speed filter's omega and the speed rate's low-pass time constant (the
+# attitude setpoint's bank limit is an argument: the climb-out and the search differ).
+P_PERIOD, P_DAMPING, P_L1_BANK, P_LOITER_TAU, P_OMEGA, P_VDOT_TAU = range(6)
 
 
-def guide_params(l1: L1Params, bank_lim_rad: float, omega: float, vdot_tau_s: float) -> np.ndarray:
+def guide_params(l1: L1Params, omega: float, vdot_tau_s: float) -> np.ndarray:
     """The parameter array `_guide` takes (P_* indices)."""
-    return np.array([l1.period_s, l1.damping, l1.bank_max_rad, l1.loiter_tau_s, bank_lim_rad, omega, vdot_tau_s])
+    return np.array([l1.period_s, l1.damping, l1.bank_max_rad, l1.loiter_tau_s, omega, vdot_tau_s])
 
 
 @jit()

@@ -145,16 +145,20 @@ class Navigator:
         if (speed is not None and self.speed_mps != float(speed)) or getattr(wp, "land", False) \
                 or wp.acceptance_m is not None:
             return None
-        # the gate: an upper bound of the acceptance radius `update` works out near the waypoint (L1 can only
-        # shorten it), with a metre to spare; the last waypoint counts as a 90 deg turn
-        fraction = 1.0
-        if self.index + 1 < len(self.waypoints):
-            nxt = self.waypoints[self.index + 1]
-            a_in = math.atan2(wp.east_m - self.prev[0], wp.north_m - self.prev[1])
-            a_out = math.atan2(nxt.east_m - wp.east_m, nxt.north_m - wp.north_m)
-            fraction = min(1.0, abs((a_out - a_in + math.pi) % (2 * math.pi) - math.pi) / (0.5 * math.pi))
+        # the gate: the acceptance radius `update` works out near the waypoint with L1 no shorter than the
+        # waypoint radius (L1 can only shorten it), with a metre to spare
+        gate = max(5.0, turn_distance_m(self.wp_radius_m, self.wp_radius_m, self._turn_at(wp))) + 1.0
         return (NavSetpoint("track", self.prev[0], self.prev[1], wp.east_m, wp.north_m, self._alt(wp)), GATE_LEG,
-                max(5.0, self.wp_radius_m * fraction) + 1.0)
+                gate)
+
+    def _turn_at(self, wp) -> float:
+        """The change of course at the current waypoint onto the next leg (rad); the last one counts as pi."""
+        if self.index + 1 >= len(self.waypoints):
+            return math.pi
+        nxt = self.waypoints[self.index + 1]
+        a_in = math.atan2(wp.east_m - self.prev[0], wp.north_m - self.prev[1])
+        a_out = math.atan2(nxt.east_m - wp.east_m, nxt.north_m - wp.north_m)
+        return (a_out - a_in + math.pi) % (2 * math.pi) - math.pi
 
     # -- per guidance tick -------------------------------------------------------------------------
     def _alt(self, wp) -> float:
@@ -235,11 +239,7 @@ class Navigator:
             elif dist > max(5.0, self.wp_radius_m):  # beyond any turn distance: skip working it out
                 radius = 0.0
             elif self.index + 1 < len(self.waypoints):
-                nxt = self.waypoints[self.index + 1]
-                a_in = math.atan2(wp.east_m - self.prev[0], wp.north_m - self.prev[1])
-                a_out = math.atan2(nxt.east_m - wp.east_m, nxt.north_m - wp.north_m)
-                turn = (a_out - a_in + math.pi) % (2 * math.pi) - math.pi
-                radius = max(5.0, turn_distance_m(self.wp_radius_m, l1_m, turn))
+                radius = max(5.0, turn_distance_m(self.wp_radius_m, l1_m, self._turn_at(wp)))
             else:
                 radius = turn_distance_m(self.wp_radius_m, l1_m, math.pi)
             if (dist <= radius or passed_line(*self.prev, wp.east_m, wp.north_m, pos_e, pos_n)

@@ -433,15 +433,13 @@ class FlyingModel(ABC):
         f0, f1, f2 = plant.imu()
         h_ref, hdot_ff, _ = ap.alt_shaper.update(setpoints[0], s.t_s)  # (the Python tick repeats these: the
         v_ref, vdot_ff, _ = ap.speed_shaper.update(setpoints[1], s.t_s)  # same target at the same time)
-        timers = cmd._timers
         kalman = self._steady_kalman
         code, bank, pitch, thr, d, zi, fixed, accel_x = _step.steady_tick(
-            *self._steady_arrays, est._zi if kalman else 0, self.energy_left_wh,
-            bool(timers.alpha_s or timers.roll_rate_s), alt, wet, alpha, p_rate, finite, f0, f1, f2, float(h_ref),
-            float(hdot_ff), float(v_ref), float(vdot_ff), *s)
+            *self._steady_arrays, est._zi if kalman else 0, self.energy_left_wh, cmd.timers_running, alt, wet,
+            alpha, p_rate, finite, f0, f1, f2, float(h_ref), float(hdot_ff), float(v_ref), float(vdot_ff), *s)
         if code != _step.STEADY_OK:
             return False
-        cmd.t_s, cmd._home_km = s.t_s, d / 1000.0  # what the commander's failsafes record every tick
+        cmd.record_tick(s.t_s, d)
         if kalman:
             est._zi, est.accel_x_mps2 = zi, accel_x
             if fixed:
