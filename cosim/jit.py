@@ -8,21 +8,53 @@ the program runs, only paying the compile (some 15 s for all kernels) in every p
 
 from __future__ import annotations
 
+import hashlib
+import os
+import sys
+
 import numba
 
 
-def jit(**options):
-    """`numba.njit(cache=True, **options)`, or without the cache when no cache location is writable."""
+def jit(depends: tuple[str, ...] = (), **options):
+    """`numba.njit(cache=True, **options)`, or without the cache when no cache location is writable.
+
+    depends: the modules (imported names) whose compiled functions or constants this kernel uses. numba keys
+    its on-disk cache on the kernel's own source file only, so a change in one of them would leave the old
+    machine code, with the old callee inlined, in the cache: the kernel's cache is flushed whenever their
+    sources change (a digest of them is kept beside the cache)."""
 
     def decorate(func):
         try:
-            return numba.njit(cache=True, **options)(func)
+            kernel = numba.njit(cache=True, **options)(func)
         except RuntimeError as exc:
             if "cannot cache" not in str(exc):
                 raise
             return numba.njit(cache=False, **options)(func)
+        if depends:
+            _flush_if_changed(kernel, func, depends)
+        return kernel
 
     return decorate
+
+
+def _flush_if_changed(kernel, func, depends: tuple[str, ...]) -> None:
+    digest = hashlib.sha256()
+    for name in depends:
+        with open(sys.modules[name].__file__, "rb") as f:
+            digest.update(f.read())
+    stamp = os.path.join(kernel._cache.cache_path, f"{func.__module__}.{func.__qualname__}.depends")
+    try:
+        with open(stamp) as f:
+            same = f.read() == digest.hexdigest()
+    except OSError:
+        same = False
+    if not same:
+        kernel._cache.flush()
+        try:
+            with open(stamp, "w") as f:
+                f.write(digest.hexdigest())
+        except OSError:
+            pass  # an unwritable cache folder: numba then recompiles as it must
 
 
 __all__ = ["jit"]

@@ -29,3 +29,21 @@ def test_with_a_cache_location_the_kernel_is_cached():
 
     k = jit()(g)
     assert k(3.0) == 9.0 and k._cache.__class__.__name__ == "FunctionCache"
+
+
+def test_a_kernel_is_recompiled_when_a_module_it_depends_on_changes(tmp_path):
+    """numba keys its cache on the kernel's own file: `depends` makes a change of a callee's module reach it
+    (without it the second process below would print 11.0, the old constant inlined in the cached code)."""
+    import os
+    import subprocess
+    import sys
+
+    callee = "from cosim.jit import jit\nK = {}\n\n\n@jit()\ndef f():\n    return K\n"
+    (tmp_path / "callee_mod.py").write_text(callee.format(1.0))
+    (tmp_path / "caller_mod.py").write_text('import callee_mod\nfrom cosim.jit import jit\n\n\n'
+                                            '@jit(depends=("callee_mod",))\ndef g():\n    return callee_mod.f() + 10.0\n')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))}
+    run = [sys.executable, "-c", "import caller_mod; print(caller_mod.g())"]
+    assert subprocess.run(run, env=env, capture_output=True, text=True, check=True).stdout.strip() == "11.0"
+    (tmp_path / "callee_mod.py").write_text(callee.format(2.0))
+    assert subprocess.run(run, env=env, capture_output=True, text=True, check=True).stdout.strip() == "12.0"

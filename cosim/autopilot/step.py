@@ -53,7 +53,8 @@ NEAR_WH = 1e-9  # likewise an energy
 STEADY_SIZE = 26
 
 
-@jit()
+@jit(depends=("cosim.autopilot.commander", "cosim.autopilot.estimator", "cosim.autopilot.guidance",
+              "cosim.autopilot.navigator"))
 def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc, x_post, K, sig_gps, zi,
                 energy_left_wh, timers_running, h_alt, wet, alpha, p_rate, finite, f0, f1, f2, h_ref, hdot_ff,
                 v_ref, vdot_ff, t_s, pos_e, pos_n, alt_m, vel_e, vel_n, climb_mps, v_air, roll, pitch, yaw):
