@@ -356,7 +356,11 @@ def cmd_rehearse(args) -> int:
     out = args.out or Path("runs") / f"rehearse-{args.plan.stem}{settings_suffix(args.set)}"
     outdir.check(out)  # before the flight: never write into (or wipe) a folder cosim did not make
     # written as a run's folder (cosim.report.write_run: staged, all at once or nothing)
-    report = _rehearse.rehearse(args.plan, sc, out, wind=wind, turbulence=args.turbulence,
+    turbulence = args.turbulence
+    if turbulence is None and sc is not None and any(spec.partition("=")[0].strip() == "forcing.turbulence"
+                                                     for spec in args.set or []):
+        turbulence = sc.forcing.turbulence  # asked for on the command line: flown wherever the plan is
+    report = _rehearse.rehearse(args.plan, sc, out, wind=wind, turbulence=turbulence,
                                 targets=not args.no_targets)
     print("\n".join(_rehearse.summary_lines(report, out)))
     return 0 if report["status"] == "ok" else 1  # a flight that failed (2 is bad input)

@@ -309,6 +309,19 @@ def test_a_far_plan_in_a_command_line_wind_drifts_downwind(tmp_path):
     assert np.median(np.abs(ground - vm)) > 3.0
 
 
+def test_a_far_plan_flies_the_turbulence_set_on_the_command_line(tmp_path, capsys):
+    # --set forcing.turbulence is the flight's turbulence as --turbulence is, wherever the plan is (a plan
+    # far from the scenario otherwise flies in calm air, the scenario's own weather staying at its place)
+    from cosim import cli
+
+    out = tmp_path / "o"
+    assert cli.main(["rehearse", str(PLANS / "wpl/cuenca_mavproxy.txt"), "--scenario", "paper-10km",
+                     "--set", "forcing.turbulence=moderate", "--no-targets", "--out", str(out)]) == 0
+    assert "turbulence moderate" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rehearsal"]["wind"]["turbulence"] == "moderate"
+
+
 def test_do_jump_forever_loops_until_the_energy_reserve_sends_it_home(tmp_path):
     lat0, lon0 = -20.5, -44.0  # Minas Gerais, 900 m AMSL
     dn = 800.0 / 111132.0
