@@ -274,31 +274,38 @@ def test_ruckig_altitude_step_stays_within_the_limits_and_arrives():
     assert sh.solves == 3 and abs(a2) <= lim.acc_max + 1e-9
 
 
-def test_navigator_steady_setpoint_holds_outside_its_gate():
-    """Navigator.steady's promise, which the compiled tick flies on: outside the gate (and not past the
-    waypoint's line) `update` returns that very setpoint and reaches nothing, for any turn at the waypoint,
-    any L1 distance and positions all around it; inside the gate it may accept."""
+def test_navigator_steady_setpoint_holds_until_leg_reached_says_so():
+    """Navigator.steady's promise, which the compiled tick flies on: wherever `leg_reached` (with steady's
+    radius, turn and least radius, and the tick's L1 distance) is false, `update` returns that very setpoint
+    and reaches nothing; wherever `update` accepts, `leg_reached` is true. Any waypoint radius, turn, L1
+    distance, the last waypoint or not, positions all around and past the waypoint."""
     import copy
 
-    from cosim.autopilot.navigator import GATE_LEG, Navigator, passed_line
+    from cosim.autopilot.navigator import GATE_LEG, Navigator, leg_reached
+    from cosim.autopilot.step import NEAR_M
 
     rng = np.random.default_rng(8)
-    accepted_inside = 0
-    for _ in range(300):
-        nav = Navigator(100.0, wp_radius_m=float(rng.uniform(20.0, 150.0)))
-        wps = [Waypoint(float(rng.uniform(-500, 500)), float(rng.uniform(500, 1500))) for _ in range(3)]
+    accepted = held = deferred = 0
+    for trial in range(300):
+        nav = Navigator(100.0, wp_radius_m=float(rng.uniform(3.0, 150.0)))
+        wps = [Waypoint(float(rng.uniform(-500, 500)), float(rng.uniform(500, 1500)))
+               for _ in range(1 if trial % 4 == 0 else 3)]
         nav.set_mission(wps, 0.0, 0.0)
-        sp, gate, gate_r = nav.steady()
+        sp, gate, radius, turn, least = nav.steady()
         assert gate == GATE_LEG and (sp.next_e, sp.next_n) == (wps[0].east_m, wps[0].north_m)
         for _ in range(20):
-            r, b = float(rng.uniform(0.0, 1.5 * gate_r + 10.0)), float(rng.uniform(0.0, 2 * math.pi))
+            r, b = float(rng.uniform(0.0, 200.0)), float(rng.uniform(0.0, 2 * math.pi))
             e, n = wps[0].east_m + r * math.sin(b), wps[0].north_m + r * math.cos(b)
+            l1 = float(rng.uniform(0.5, 200.0))
             probe = copy.deepcopy(nav)
-            out, reached = probe.update(e, n, 0.0, float(rng.uniform(30.0, 200.0)))
-            outside = math.hypot(e - wps[0].east_m, n - wps[0].north_m) > gate_r and not passed_line(
-                0.0, 0.0, wps[0].east_m, wps[0].north_m, e, n)
-            if outside:
+            out, reached = probe.update(e, n, 0.0, l1)
+            says = leg_reached(0.0, 0.0, wps[0].east_m, wps[0].north_m, e, n, l1, radius, turn, least, NEAR_M)
+            if not says:
                 assert reached == 0 and out == sp and probe.index == 0
+                held += 1
             elif reached:
-                accepted_inside += 1
-    assert accepted_inside > 100  # the gate is not so wide that nothing is ever accepted near it
+                accepted += 1
+            else:
+                deferred += 1
+    # exact, not merely safe: it defers only at the acceptance itself (within NEAR_M of the radius)
+    assert accepted > 1000 and held > 1000 and deferred == 0

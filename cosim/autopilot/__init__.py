@@ -226,9 +226,9 @@ class Autopilot:
     def home_accept_m(self) -> float:
         return self.navigator.loiter_radius_m + _cmd.HOME_ACCEPT_MARGIN_M
 
-    def steady_setpoint(self) -> tuple[NavSetpoint, int, float, float] | None:
-        """What `update` flies while nothing changes: (setpoint, gate, gate radius, airspeed setpoint), from the
-        navigator's `steady`, or None when this tick may decide something (the climb-out, a mission just done,
+    def steady_setpoint(self) -> tuple[NavSetpoint, int, float, float, float, float] | None:
+        """What `update` flies while nothing changes: (setpoint, gate, radius, turn, least radius, airspeed
+        setpoint), the first five from the navigator's `steady`, or None when this tick may decide something (the climb-out, a mission just done,
         a navigator state that moves). Records the setpoint and airspeed as `update` would."""
         mode = self.commander.mode
         if mode == _cmd.TAKEOFF:
@@ -239,7 +239,7 @@ class Autopilot:
             return None
         self.setpoint = st[0]
         v_sp = self._airspeed_setpoint(mode)
-        return st[0], st[1], st[2], float(v_sp)
+        return (*st, float(v_sp))
 
     def _airspeed_setpoint(self, mode: str) -> float:
         """DO_CHANGE_SPEED's airspeed within what the airframe flies, the best-range return speed in RTL, else the

@@ -72,6 +72,20 @@ def passed_line(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n) -> bool:
     return (pos_e - wp_e) * le + (pos_n - wp_n) * ln > 0.0
 
 
+@jit()
+def leg_reached(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n, l1_m, wp_radius_m, turn_rad, min_radius_m, near_m):
+    """`Navigator.update`'s acceptance of a plain leg's waypoint (no acceptance radius of its own, not a
+    landing), as the compiled tick (cosim.autopilot.step) tests it on the tick's estimate: within
+    max(min_radius_m, turn_distance_m(wp_radius_m, l1_m, turn_rad)) of the waypoint, or past its line.
+    Within near_m of the radius counts as reached, so that a last-bit difference of a distance (numba's
+    hypot against Python's) can only defer a tick to the Python navigator, never skip an acceptance."""
+    d90 = min(wp_radius_m, l1_m)
+    a = abs(turn_rad)
+    radius = max(min_radius_m, d90 if a >= 0.5 * math.pi else d90 * a / (0.5 * math.pi))
+    return (math.hypot(pos_e - wp_e, pos_n - wp_n) <= radius + near_m
+            or passed_line(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n))
+
+
 class Navigator:
     def __init__(self, altitude_m: float, home_e: float = 0.0, home_n: float = 0.0,
                  loiter_radius_m: float = LOITER_RADIUS_M, wp_radius_m: float = WP_RADIUS_M):
@@ -120,24 +134,25 @@ class Navigator:
     def home_distance_m(self, pos_e: float, pos_n: float) -> float:
         return math.hypot(pos_e - self.home[0], pos_n - self.home[1])
 
-    def steady(self) -> tuple[NavSetpoint, int, float] | None:
-        """The setpoint `update` returns, unchanged and with no state change, for as long as the aircraft stays
-        outside a gate: (setpoint, gate, gate radius m), gate one of GATE_LEG (farther than
-        the radius from the leg's waypoint and not past its line), GATE_HOME (an RTL track: farther than the
-        radius from home and not past it) or GATE_NONE (a circle: always). None when the next tick may change
+    def steady(self) -> tuple[NavSetpoint, int, float, float, float] | None:
+        """The setpoint `update` returns, unchanged and with no state change, for as long as the aircraft does
+        not pass its gate: (setpoint, gate, radius m, turn rad, least radius m), gate one of
+        GATE_LEG (the leg's waypoint not reached: `leg_reached` with the waypoint radius, the turn onto the
+        next leg and the least acceptance radius false), GATE_HOME (an RTL track: farther than the radius
+        from home and not past it) or GATE_NONE (a circle: always). None when the next tick may change
         something (a loiter waypoint being circled, a landing leg, an acceptance radius of its own, a speed
         change still to take). The compiled tick (cosim.autopilot.step) flies on it while the gate holds."""
         if self.rtl:
             h = self.home
             if self.loiter_centre is not None:
-                return self._loiter(h, self.altitude_m), GATE_NONE, 0.0
+                return self._loiter(h, self.altitude_m), GATE_NONE, 0.0, 0.0, 0.0
             return (NavSetpoint("track", self.prev[0], self.prev[1], h[0], h[1], self.altitude_m), GATE_HOME,
-                    self.loiter_radius_m)
+                    self.loiter_radius_m, 0.0, 0.0)
         if self.complete:
             if self.loiter_centre is None:
                 return None
             alt = self._alt(self.waypoints[-1]) if self.waypoints else self.altitude_m
-            return self._loiter(self.loiter_centre, alt), GATE_NONE, 0.0
+            return self._loiter(self.loiter_centre, alt), GATE_NONE, 0.0, 0.0, 0.0
         if self.loiter_until_s is not None:
             return None
         wp = self.waypoints[self.index]
@@ -145,11 +160,10 @@ class Navigator:
         if (speed is not None and self.speed_mps != float(speed)) or getattr(wp, "land", False) \
                 or wp.acceptance_m is not None:
             return None
-        # the gate: the acceptance radius `update` works out near the waypoint with L1 no shorter than the
-        # waypoint radius (L1 can only shorten it), with a metre to spare
-        gate = max(5.0, turn_distance_m(self.wp_radius_m, self.wp_radius_m, self._turn_at(wp))) + 1.0
+        # update's radius: at least 5 m before a turn onto a next leg; the last waypoint counts as a 180 deg turn
+        least = 5.0 if self.index + 1 < len(self.waypoints) else 0.0
         return (NavSetpoint("track", self.prev[0], self.prev[1], wp.east_m, wp.north_m, self._alt(wp)), GATE_LEG,
-                gate)
+                self.wp_radius_m, self._turn_at(wp), least)
 
     def _turn_at(self, wp) -> float:
         """The change of course at the current waypoint onto the next leg (rad); the last one counts as pi."""

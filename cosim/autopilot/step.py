@@ -3,9 +3,10 @@
 Most guidance ticks of a search change nothing but numbers: the aircraft is healthy, no failsafe is due, the
 navigator stays on its leg (or circle), the estimator dead-reckons (and, at the GPS rate, applies a fix with its
 converged gain), and L1 + TECS turn the estimate into an attitude setpoint. `steady_tick` does exactly that in
-one numba call. It first checks, without changing any state, that the tick is such a tick; when it is not
-(a health sample off nominal, a failsafe or an end condition to decide, a waypoint near, a fix the gain has
-not converged for, a noise block to refill, the wind or the time limit due) it returns STEADY_NO and the
+one numba call. It first checks that the tick is such a tick; when it is not (a health sample off nominal, a
+failsafe or an end condition to decide, a waypoint reached, a fix the gain has not converged for, a noise
+block to refill, the wind or the time limit due) it returns STEADY_NO with every state as it was (the
+navigator's test needs the tick's estimate, so the estimator's dead reckoning is moved back) and the
 flight model runs the tick through the Python objects, which own every decision: the commander its modes
 and ends, the navigator its mission, the estimator its filter. The compiled tick decides nothing; it only
 recognises the ticks where nothing is to be decided and computes what the Python tick would compute there:
@@ -17,9 +18,10 @@ recognises the ticks where nothing is to be decided and computes what the Python
                the area. Within NEAR_M metres or NEAR_WH watt-hours of a threshold it defers to the Python
                tick, so a last-bit difference of a distance (numba's hypot against Python's) never moves a
                decision
-    navigator  the setpoint `Autopilot.steady_setpoint` took from the navigator holds: on a leg, farther
-               than the turn distance from its waypoint and not past the waypoint's line; on an RTL track,
-               farther than the loiter radius from home and not past it; on a circle, always
+    navigator  the setpoint `Autopilot.steady_setpoint` took from the navigator holds on the tick's estimate,
+               the position Navigator.update decides on: on a leg, its waypoint not reached
+               (navigator.leg_reached at the tick's L1 distance, within NEAR_M counting as reached); on an
+               RTL track, farther than the loiter radius from home and not past it; on a circle, always
     estimator  estimator._imu_tick, and at a fix estimator._steady_fix with the frozen gain (before the gain
                has converged, K is empty and a fix goes to the Python tick, which runs filterpy)
     guidance   guidance._guide (speed filter, L1, TECS)
@@ -38,8 +40,8 @@ import numpy as np
 
 from cosim.autopilot.commander import ALPHA_MAX_RAD, ALPHA_MIN_RAD, ROLL_RATE_MAX_RPS
 from cosim.autopilot.estimator import _imu_tick, _steady_fix
-from cosim.autopilot.guidance import _guide
-from cosim.autopilot.navigator import GATE_HOME, GATE_LEG, passed_line
+from cosim.autopilot.guidance import P_DAMPING, P_PERIOD, _guide
+from cosim.autopilot.navigator import GATE_HOME, GATE_LEG, leg_reached, passed_line
 from cosim.jit import jit
 
 STEADY_OK, STEADY_NO = 0, 1
@@ -49,8 +51,8 @@ NEAR_WH = 1e-9  # likewise an energy
 # the steady tick's parameters (one float array; booleans as 0 / 1)
 (S_LOITER, S_A_E, S_A_N, S_B_E, S_B_N, S_RADIUS, S_DIRECTION, S_GATE, S_GATE_R, S_HOME_E, S_HOME_N, S_ACCEPT,
  S_RTL, S_RET_WH, S_RET_M, S_REACHABLE, S_ENERGY_FS, S_RESERVE_WH, S_MARGIN, S_AREA, S_KALMAN, S_NEXT_GPS_S,
- S_FIX_DT_S, S_DT_S, S_T_END_S, S_BANK_LIM) = range(26)
-STEADY_SIZE = 26
+ S_FIX_DT_S, S_DT_S, S_T_END_S, S_BANK_LIM, S_TURN, S_LEAST_R) = range(28)
+STEADY_SIZE = 28
 
 
 @jit(depends=("cosim.autopilot.commander", "cosim.autopilot.estimator", "cosim.autopilot.guidance",
@@ -91,16 +93,7 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc,
         area = sp[S_AREA]
         if area >= 0.0 and (abs(pos_e - home_e) > area or abs(pos_n - home_n) > area):
             return no
-    # the navigator's setpoint holds
-    gate = sp[S_GATE]
     a_e, a_n, b_e, b_n = sp[S_A_E], sp[S_A_N], sp[S_B_E], sp[S_B_N]
-    if gate == GATE_LEG:
-        near = math.hypot(pos_e - b_e, pos_n - b_n) <= sp[S_GATE_R] + NEAR_M
-        if near or passed_line(a_e, a_n, b_e, b_n, pos_e, pos_n):
-            return no
-    elif gate == GATE_HOME:
-        if d < sp[S_GATE_R] + NEAR_M or passed_line(a_e, a_n, home_e, home_n, pos_e, pos_n):
-            return no
     dt = sp[S_DT_S]
     kalman = sp[S_KALMAN] != 0.0
     fixed = False
@@ -114,7 +107,8 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc,
             t_fix = int(acc[1] + 1.0) * dt  # the fix interval in ticks, as GpsImuKalman._fix takes it
             if K.shape[0] == 0 or t_fix != sp[S_FIX_DT_S] or i + 14 > z.shape[0]:
                 return no
-    # -- a steady tick: from here on the state moves --------------------------------------------------------
+    # -- the estimate: the state moves (and moves back below if the navigator is not steady on it) ---------
+    x0, u_prev0, u_sum0, acc0, x_post0 = x.copy(), u_prev.copy(), u_sum.copy(), acc.copy(), x_post.copy()
     if kalman:
         e, n, h, ve, vn, vh, v_est, r_est, p_est, y_est, accel_x = _imu_tick(
             z, i, roll, pitch, yaw, alt_m, v_air, f0, f1, f2, bias, sig, x, u_prev, u_sum, acc, dt, True)
@@ -127,6 +121,24 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc,
     else:
         e, n, h, ve, vn, vh, v_est, r_est, p_est, y_est, accel_x = (pos_e, pos_n, alt_m, vel_e, vel_n, climb_mps,
                                                                    v_air, roll, pitch, yaw, f0)
+    # the navigator's setpoint holds on this estimate, as Navigator.update sees it: the leg's waypoint not
+    # reached at this tick's L1 distance (Autopilot.update's), or on an RTL track home not reached
+    gate = sp[S_GATE]
+    held = True
+    if gate == GATE_LEG:
+        l1_m = gp[P_DAMPING] * gp[P_PERIOD] * max(math.hypot(ve, vn), 1.0) / math.pi
+        held = not leg_reached(a_e, a_n, b_e, b_n, e, n, l1_m, sp[S_GATE_R], sp[S_TURN], sp[S_LEAST_R], NEAR_M)
+    elif gate == GATE_HOME:
+        held = (math.hypot(e - home_e, n - home_n) >= sp[S_GATE_R] + NEAR_M
+                and not passed_line(a_e, a_n, home_e, home_n, e, n))
+    if not held:
+        x[:] = x0  # the estimator as it was: the Python tick runs it again
+        u_prev[:] = u_prev0
+        u_sum[:] = u_sum0
+        acc[:] = acc0
+        x_post[:] = x_post0
+        return no
+    # -- a steady tick ----------------------------------------------------------------------------------------
     est_out[0], est_out[1], est_out[2], est_out[3], est_out[4], est_out[5] = t_s, e, n, h, ve, vn
     est_out[6], est_out[7], est_out[8], est_out[9], est_out[10] = vh, v_est, r_est, p_est, y_est
     bank, pitch_sp, thr = _guide(g, gp, tecs_p, sp[S_LOITER] != 0.0, a_e, a_n, b_e, b_n, sp[S_RADIUS],

@@ -395,13 +395,13 @@ class FlyingModel(ABC):
         st = ap.steady_setpoint()
         if st is None:
             return None
-        sp, gate, gate_r, v_sp = st
+        sp, gate, gate_r, turn, least, v_sp = st
         ret = self.return_plan
         p = self._steady_p
         p[_step.S_LOITER] = sp.kind != "track"
         p[_step.S_A_E], p[_step.S_A_N], p[_step.S_B_E], p[_step.S_B_N] = sp.prev_e, sp.prev_n, sp.next_e, sp.next_n
         p[_step.S_RADIUS], p[_step.S_DIRECTION] = sp.radius_m, sp.direction
-        p[_step.S_GATE], p[_step.S_GATE_R] = gate, gate_r
+        p[_step.S_GATE], p[_step.S_GATE_R], p[_step.S_TURN], p[_step.S_LEAST_R] = gate, gate_r, turn, least
         p[_step.S_HOME_E], p[_step.S_HOME_N], p[_step.S_ACCEPT] = self.home[0], self.home[1], ap.home_accept_m
         p[_step.S_RTL] = cmd.mode == _cmd.RTL
         p[_step.S_RET_WH], p[_step.S_RET_M] = ret.energy_wh, ret.distance_m
