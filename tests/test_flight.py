@@ -420,3 +420,40 @@ def test_the_compiled_tick_flies_the_python_ticks_flight_bit_for_bit(cls, estima
     assert compiled == python
     assert m_c.energy_left_wh == m_py.energy_left_wh and m_c.commander.requests == m_py.commander.requests
     assert m_c.steady_ticks > 0.6 * len(compiled) * m_c.ticks_per_frame
+
+
+def _lattice_flight(cls, compiled: bool):
+    """A planner's lattice mission (bnb's and pos-rate's: 100 m steps turning 0, 45 or 90 deg at random) in
+    wind, with the Kalman estimator: many waypoints where the estimate, not the true position, decides the
+    acceptance tick."""
+    rng = np.random.default_rng(4)
+    wps, e, n, heading = [], 0.0, 1500.0, 0.0
+    for _ in range(120):
+        heading += math.radians(float(rng.choice([-90.0, -45.0, 0.0, 0.0, 45.0, 90.0])))
+        e, n = e + 100.0 * math.sin(heading), n + 100.0 * math.cos(heading)
+        wps.append(Waypoint(e, n))
+    kw = dict(forcing=wind_at_100m(6.0, 3.0), turbulence="light" if cls is JSBSimFlight else "off",
+              rng=np.random.default_rng(3), estimator="kalman", endurance_s=3600.0, area_half_size_m=20_000.0)
+    m = jsb(**kw) if cls is JSBSimFlight else PointMassFlight(FRAME, T0, footprint_fn=square_footprint(100.0),
+                                                              airspeed_mps=V, altitude_m=H, **kw)
+    m.compiled_tick = compiled
+    m.set_waypoints(wps)
+    frames = []
+    while m.t_s < 900.0 and not m.exhausted:
+        f = m.step()
+        if f is None:
+            break
+        frames.append(f)
+    return frames, m
+
+
+@pytest.mark.parametrize("cls", [JSBSimFlight, PointMassFlight])
+def test_the_compiled_tick_accepts_a_lattice_missions_waypoints_on_the_python_ticks_tick(cls):
+    """Waypoint acceptance is decided on the estimate (Navigator.update sees the estimator's output): the
+    compiled tick must defer exactly the ticks the Python navigator accepts on. (Its first gate tested the
+    true position, and over a lattice mission it flew past acceptances the Python tick made.)"""
+    python, _ = _lattice_flight(cls, False)
+    compiled, m_c = _lattice_flight(cls, True)
+    assert sum(f.reached for f in python) > 60
+    assert len(compiled) == len(python) and compiled == python
+    assert m_c.steady_ticks > 0.8 * len(compiled) * m_c.ticks_per_frame
