@@ -169,9 +169,8 @@ def project_footprint(east_m: float, north_m: float, alt_m: float, roll_rad: flo
 def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfov_deg, mounting,
              max_range_factor, boresight: bool = True) -> tuple[np.ndarray, tuple | None, bool, float]:
     """`project_footprint`'s work: (corners, boresight (east, north) or None if not asked, degraded,
-    range). It runs once per sensor frame, so the scalar work is plain floats and compiled code; numpy
-    does the ray rotation (one product, the same call as ever, so the corners are bit for bit the same)
-    and the rare degraded clip."""
+    range). It runs once per sensor frame: a normal frame is one compiled call (`_pose_corners`); numpy
+    cuts the rare degraded region."""
     pose = (east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad)
     if not all(math.isfinite(v) for v in pose) or alt_m <= 0.0:
         # No sea in view, and no garbage either: an empty footprint leaves the belief untouched.
@@ -180,20 +179,21 @@ def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfo
     range_m = max_range_factor * alt_m
     if mounting == "gimbal":
         roll_rad = pitch_rad = 0.0
-    rows = _dcm_rows(roll_rad, pitch_rad, yaw_rad)
-    c_nb = np.array(rows)
-    rays = _corner_rays_body(hfov_deg, vfov_deg) @ c_nb.T  # rows: corner rays in NED
-    horizontal = np.hypot(rays[:, 0], rays[:, 1])
+    rays_b = _corner_rays_body(hfov_deg, vfov_deg)
+    corners, hit = _pose_corners(float(east_m), float(north_m), float(alt_m), float(roll_rad), float(pitch_rad),
+                                 float(yaw_rad), rays_b, float(range_m))
     bore = None
     if boresight:  # the optical axis is body z
+        rows = _dcm_rows(roll_rad, pitch_rad, yaw_rad)
         bore_n, bore_e = _clip_to_range(rows[0][2], rows[1][2], rows[2][2], alt_m, range_m)
         bore = (east_m + bore_e, north_m + bore_n)
-    corners, hit = _ray_corners(rays, horizontal, float(east_m), float(north_m), float(alt_m), float(range_m))
     if hit:
         return corners, bore, False, range_m
     # Degraded: the range polygon (east, north offsets from nadir) cut by the pyramid's four side planes.
     # A ground point g = nadir + (de, dn) seen from p = nadir + (0, 0, -h) lies inside side i when
     # n_i . (dn, de, h) >= 0; with fov < 180 deg the four half-spaces bound just the forward nappe.
+    c_nb = np.array(_dcm_rows(roll_rad, pitch_rad, yaw_rad))
+    rays = rays_b @ c_nb.T  # rows: corner rays in NED
     b = c_nb[:, 2]
     angles = np.arange(_RANGE_POLYGON_SIDES) * (2.0 * math.pi / _RANGE_POLYGON_SIDES)
     region = np.column_stack([range_m * np.cos(angles), range_m * np.sin(angles)])
@@ -208,14 +208,23 @@ def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfo
 
 
 @jit()
-def _ray_corners(rays, horizontal, east_m, north_m, alt_m, range_m):
-    """Where the four rays (rows north, east, down) meet the sea, rows (east, north), and whether all of
-    them do within range. Compares h |d_hor| <= R d_down rather than dividing, so a ray at the horizon
-    never makes an infinity."""
+def _pose_corners(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, rays_b, range_m):
+    """Where the four body-frame corner rays rays_b, turned to NED by C_nb (`dcm_body_to_ned`), meet the sea,
+    rows (east, north), and whether all of them do within range. Compares h |d_hor| <= R d_down rather
+    than dividing, so a ray at the horizon never makes an infinity."""
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
+    cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
+    c00, c01, c02 = ct * cp, sr * st * cp - cr * sp, cr * st * cp + sr * sp
+    c10, c11, c12 = ct * sp, sr * st * sp + cr * cp, cr * st * sp - sr * cp
+    c20, c21, c22 = -st, sr * ct, cr * ct
     out = np.empty((4, 2))
     for i in range(4):
-        dn, de, dd = rays[i, 0], rays[i, 1], rays[i, 2]
-        if not (dd > 0.0 and alt_m * horizontal[i] <= range_m * dd):
+        bx, by, bz = rays_b[i, 0], rays_b[i, 1], rays_b[i, 2]
+        dn = bx * c00 + by * c01 + bz * c02
+        de = bx * c10 + by * c11 + bz * c12
+        dd = bx * c20 + by * c21 + bz * c22
+        if not (dd > 0.0 and alt_m * math.hypot(dn, de) <= range_m * dd):
             return out, False
         out[i, 0] = east_m + alt_m * de / dd
         out[i, 1] = north_m + alt_m * dn / dd
