@@ -76,9 +76,7 @@ _preload()
 sc = scenario.load("paper-10km").with_overrides(
     targets={"count": 2}, uav={"endurance_s": 3600.0}, search={"flight": "jsbsim", "planner": "bnb35"})
 inst = drift.make_instance(sc, 1)
-cloud = drift.drift(inst)
-for k in range(cloud.n_targets):
-    cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+cloud = drift.drift(inst).blind()
 
 warm = scenario.load("paper-10km").with_overrides(
     targets={"count": 1, "particles": 1000}, uav={"endurance_s": 3600.0},

@@ -25,10 +25,8 @@ from cosim.campaign import _preload
 
 _preload()  # OpenDrift import and landmask: one-off per process, not part of the drift figure
 t0 = time.perf_counter()
-res = drift.run_leeway(inst)
+res = drift.run_leeway(inst).blind()  # hide the truth: every run flies the whole endurance
 t_drift = time.perf_counter() - t0
-for k in range(res.n_targets):  # hide the truth: every run flies the whole endurance
-    res.truth_east_m[k] = res.truth_east_m[k] + 1e7
 print(f"drift: {inst.n_targets} targets x {sc.targets.particles} particles x "
       f"{res.times_s[-1] / 3600:.1f} h in {t_drift:.2f} s")
 print(f"{'planner':<14}{'run s':>8}{'planner s':>11}{'sim min':>9}{'moves':>7}{'plans':>7}{'belief POS':>12}")

@@ -95,9 +95,7 @@ def loop_rtf(scenario: str, endurance_s: float | None, repeats: int = 2) -> None
         sc = sc.model_copy(update={"uav": sc.uav.model_copy(update={"endurance_s": endurance_s})})
     endurance_s = sc.uav.endurance_s
     inst = _drift.make_instance(sc)
-    dr = _drift.drift(inst)
-    for k in range(len(dr.truth_east_m)):
-        dr.truth_east_m[k] = dr.truth_east_m[k] + 1e7
+    dr = _drift.drift(inst).blind()
     runs = {}
     # alternated and the best of each kept: on a shared machine two bare runs differ by 10 % or more, and
     # alternating spreads warm-up and load changes over both

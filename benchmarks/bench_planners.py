@@ -213,9 +213,7 @@ def jsbsim_share(planner: str, scenario_name: str, seed: int) -> dict:
     loop.warm_kernels()
     sc = scenario.load(scenario_name).with_overrides(search={"flight": "jsbsim", "planner": planner})
     inst = drift.make_instance(sc, seed)
-    cloud = drift.drift(inst)
-    for k in range(cloud.n_targets):  # never found: the planner works until the reserve sends it home
-        cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+    cloud = drift.drift(inst).blind()  # never found: the planner works until the reserve sends it home
     timed: list[_CpuTimed] = []
     make = loop.make_planner
 

@@ -48,9 +48,7 @@ def fly(c: dict, particles: int = 500, mavlink: bool = True):
                  "constant": {"wind_speed_mps": c["wind_mps"], "wind_from_deg": float(c["from_deg"])}},
         search={"flight": "jsbsim", "planner": "spiral"})
     inst = drift.make_instance(sc, c["seed"])
-    cloud = drift.drift(inst)
-    for k in range(cloud.n_targets):  # the truth is never found
-        cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+    cloud = drift.drift(inst).blind()  # the truth is never found
     return loop.run(sc, instance=inst, drift_result=cloud, mavlink=mavlink)
 
 

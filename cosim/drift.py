@@ -178,6 +178,9 @@ def make_instance(scenario: Scenario, seed: int | None = None) -> Instance:
 # Drift results
 
 
+BLIND_OFFSET_M = 1e7  # DriftResult.blind: 10,000 km
+
+
 @dataclass
 class DriftResult:
     """Particle positions in the local frame at the output times; linear interpolation in between.
@@ -198,6 +201,12 @@ class DriftResult:
     @property
     def n_targets(self) -> int:
         return len(self.east_m)
+
+    def blind(self) -> "DriftResult":
+        """The same drift with every truth moved BLIND_OFFSET_M east: no footprint ever reaches it, so no run
+        on it ends on a find and the search flies until its battery, a failsafe or its plan ends it (the
+        benchmarks, the soak and the blind planner campaigns fly this). The belief is the same."""
+        return dataclasses.replace(self, truth_east_m=[np.asarray(t) + BLIND_OFFSET_M for t in self.truth_east_m])
 
     def bracket(self, t_s: float) -> tuple[int, float]:
         """(i, frac): t_s is frac of the way from output i to output i + 1, clamped to the drift span.

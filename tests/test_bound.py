@@ -91,19 +91,10 @@ def test_the_whole_search_bound_counts_the_flights_whole_search_time_after_a_fin
     assert m.search_bound < m.whole_search_bound < 1.0  # not saturated: the time counted matters
     assert m.whole_search_bound > bound(t_first, res.sim_time_s) + 1e-3  # the endurance left is counted
     # searched to its end (the truth out of reach): the same time from the first look, nothing left to add
-    r2 = loop.run(sc, instance=res.instance, drift_result=_truth_away(res.drift))
+    r2 = loop.run(sc, instance=res.instance, drift_result=res.drift.blind())
     m2 = r2.metrics
     assert not r2.finds and sc.uav.endurance_s - r2.sim_time_s < 10.0
     assert m2.whole_search_bound >= m2.search_bound - 1e-9
-
-
-def _truth_away(cloud):
-    """The same drift with every truth 10,000 km away: nothing is found, the search flies to its end."""
-    import dataclasses
-
-    fields = {f.name: getattr(cloud, f.name) for f in dataclasses.fields(cloud)}
-    fields["truth_east_m"] = [np.asarray(t) + 1e7 for t in cloud.truth_east_m]
-    return type(cloud)(**fields)
 
 
 def test_the_whole_search_bound_of_two_targets_lets_the_time_go_to_either():
@@ -112,7 +103,7 @@ def test_the_whole_search_bound_of_two_targets_lets_the_time_go_to_either():
     sc = make_scenario(targets={"count": 2, "distance_m": 1500, "spread_m": 300, "particles": 400},
                        uav={"endurance_s": 900.0}, search={"planner": "spiral"})
     inst = drift.make_instance(sc, 2)
-    res = loop.run(sc, instance=inst, drift_result=_truth_away(drift.drift(inst)))
+    res = loop.run(sc, instance=inst, drift_result=drift.drift(inst).blind())
     m = res.metrics
     assert m.targets == 2 and not res.finds
     assert min(m.bound_per_target) == 0.0 < max(m.bound_per_target) < 1.0, m.bound_per_target  # one searched

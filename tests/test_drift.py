@@ -257,3 +257,20 @@ def test_truth_error_wind_bias_acts_through_the_leeway_downwind():
         de, dn = e1[k][-1] - e0[k][-1], n1[k][-1] - n0[k][-1]
         assert 0.01 * 8.0 * t < de < 0.08 * 8.0 * t  # downwind, at a leeway of 1-8 % of the wind
         assert abs(dn) < de  # within 45 degrees of downwind: leeway's crosswind part is smaller
+
+
+def test_a_blind_drift_moves_only_the_truth_out_of_every_footprint():
+    """DriftResult.blind: the belief the same arrays, every truth BLIND_OFFSET_M east at every time, the
+    original untouched (a cached drift must not go blind for the next caller)."""
+    times = np.array([-600.0, 0.0, 600.0])
+    e = [np.arange(6.0).reshape(3, 2)]
+    n = [np.ones((3, 2))]
+    te, tn = [np.array([1.0, 2.0, 3.0])], [np.array([4.0, 5.0, 6.0])]
+    res = drift.DriftResult(times, e, n, te, tn)
+    blind = res.blind()
+    assert blind.east_m[0] is res.east_m[0] and blind.north_m[0] is res.north_m[0]
+    assert blind.truth_east_m[0].tolist() == [1.0 + drift.BLIND_OFFSET_M, 2.0 + drift.BLIND_OFFSET_M,
+                                              3.0 + drift.BLIND_OFFSET_M]
+    assert blind.truth_north_m[0].tolist() == [4.0, 5.0, 6.0]
+    assert res.truth_east_m[0].tolist() == [1.0, 2.0, 3.0]
+    assert drift.BLIND_OFFSET_M >= 1e6  # far beyond any footprint's reach (10x the altitude)

@@ -55,10 +55,6 @@ def fly_to_end(m, max_frames=20_000):
     return frames
 
 
-def _hide(cloud):
-    for k in range(cloud.n_targets):
-        cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7  # never found: a failsafe or the battery ends it
-
 
 # --- the battery -----------------------------------------------------------------------------------------
 
@@ -100,8 +96,7 @@ def test_a_run_that_empties_its_battery_says_failed_with_energy_that_adds_up(mon
     sc = make_scenario(targets={"distance_m": 2500, "spread_m": 300, "particles": 300},
                        uav={"endurance_s": 3600.0}, search={"planner": "spiral", "flight": "pointmass"})
     inst = drift.make_instance(sc, 0)
-    cloud = drift.run_leeway(inst)
-    _hide(cloud)
+    cloud = drift.run_leeway(inst).blind()  # never found
     res = loop.run(sc, instance=inst, drift_result=cloud)
     s = res.summary()
     assert s["status"] == "failed" and s["failure"].startswith("battery exhausted: ditched")
@@ -151,8 +146,7 @@ def test_windy_turbulent_energy_rtl_returns_within_the_acceptance_radius_with_en
                                 "constant": {"wind_speed_mps": 12.0, "wind_from_deg": 180.0}},
                        search={"planner": "spiral", "flight": "jsbsim"})
     inst = drift.make_instance(sc, 1)
-    cloud = drift.run_leeway(inst)
-    _hide(cloud)
+    cloud = drift.run_leeway(inst).blind()  # never found
     res = loop.run(sc, instance=inst, drift_result=cloud)
     s = res.summary()
     assert s["energy_used_wh"] + s["energy_left_wh"] == pytest.approx(s["energy_capacity_wh"], abs=1e-9)
@@ -324,8 +318,7 @@ def test_same_seed_same_track_through_the_mavlink_layer_and_the_direct_path_agre
                        uav={"endurance_s": 3600.0, "estimator": "kalman"},
                        forcing={"turbulence": "light"}, search={"planner": "spiral", "flight": "jsbsim"})
     inst = drift.make_instance(sc, 2)
-    cloud = drift.run_leeway(inst)
-    _hide(cloud)
+    cloud = drift.run_leeway(inst).blind()  # never found
     a = loop.run(sc, instance=inst, drift_result=cloud, mavlink=True)
     b = loop.run(sc, instance=inst, drift_result=cloud, mavlink=True)
     for col in ("t_s", "east_m", "north_m", "alt_m", "energy_left_wh"):

@@ -65,17 +65,12 @@ def test_same_seed_same_summary():
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-def _hide_truth(result):
-    for k in range(result.n_targets):
-        result.truth_east_m[k] = result.truth_east_m[k] + 1e7
-
 
 def test_run_stops_at_endurance_and_reports_time_on_scene():
     sc = make_scenario(targets={"distance_m": 3000, "spread_m": 2000, "particles": 800},
                        uav={"endurance_s": 900.0}, search={"planner": "spiral"})
     inst = drift.make_instance(sc)
-    cloud = drift.run_leeway(inst)
-    _hide_truth(cloud)
+    cloud = drift.run_leeway(inst).blind()  # never found
     res = loop.run(sc, instance=inst, drift_result=cloud)
     assert res.metrics.found == [False]
     assert res.end_reason == "endurance"
@@ -94,8 +89,7 @@ def test_bound_is_tight_for_a_good_planner_on_a_still_target():
     # A still Gaussian target is the bound's own case: a good planner gets close, nothing gets past.
     sc = make_scenario(**STILL, search={"planner": "bnb50"})
     inst = drift.make_instance(sc)
-    cloud = drift.run_leeway(inst)
-    _hide_truth(cloud)
+    cloud = drift.run_leeway(inst).blind()  # never found
     m = loop.run(sc, instance=inst, drift_result=cloud).metrics
     assert m.belief_pos <= m.search_bound + 0.02
     assert m.belief_pos >= 0.5 * m.search_bound
@@ -108,8 +102,7 @@ def test_a_sensor_that_clears_too_much_breaks_the_bound(monkeypatch):
 
     sc = make_scenario(**STILL, search={"planner": "bnb50"})
     inst = drift.make_instance(sc)
-    cloud = drift.run_leeway(inst)
-    _hide_truth(cloud)
+    cloud = drift.run_leeway(inst).blind()  # never found
     real = Belief.observe
 
     def greedy(self, k, inside, pod):

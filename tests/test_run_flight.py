@@ -16,9 +16,7 @@ NEAR = {"distance_m": 2500, "spread_m": 300, "particles": 600}
 
 def _hidden(sc, seed=0):
     inst = drift.make_instance(sc, seed)
-    cloud = drift.run_leeway(inst)
-    for k in range(cloud.n_targets):
-        cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7  # never found: the battery ends the search
+    cloud = drift.run_leeway(inst).blind()  # never found: the battery ends the search
     return inst, cloud
 
 

@@ -219,9 +219,7 @@ def test_runs_report_the_models_sweep_width_and_the_camera_sees_a_raft_better_th
     base = make_scenario(targets={"distance_m": 3000, "spread_m": 300, "particles": 600, "object_type": 1},
                          uav={"endurance_s": 900.0}, search={"detection": {"model": "camera"}})
     inst = drift.make_instance(base)
-    cloud = drift.run_leeway(inst)
-    for k in range(cloud.n_targets):  # no find: both runs fly the same path
-        cloud.truth_east_m[k] = cloud.truth_east_m[k] + 1e7
+    cloud = drift.run_leeway(inst).blind()  # no find: both runs fly the same path
     out = {}
     for obj in (1, 26):  # a person in the water, a life raft
         sc = base.with_overrides(targets={"object_type": obj})

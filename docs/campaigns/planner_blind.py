@@ -41,8 +41,7 @@ def blind_rows(scenario_name: str, planner_names: list[str], seeds):
     for seed in seeds:
         inst = D.make_instance(sc, seed)
         res = D.drift(inst)
-        blind = copy.copy(res)
-        blind.truth_east_m = [a + 1e7 for a in res.truth_east_m]
+        blind = res.blind()
         hdr = []
         for k in range(res.n_targets):
             e, n = res.positions(k, 3600.0)

@@ -24,7 +24,6 @@ frames, the clouds' centroids and the pass counts to DIR/<seed>-<planner>-<fligh
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import os
@@ -56,8 +55,7 @@ def flown_rows(scenario_name: str, planner_names: list[str], flight: str, seeds)
     for seed in seeds:
         inst = D.make_instance(sc, seed)
         res = D.drift(inst)
-        blind = copy.copy(res)
-        blind.truth_east_m = [a + 1e7 for a in res.truth_east_m]
+        blind = res.blind()
         tt = np.arange(0.0, sc.uav.endurance_s + 61.0, 60.0)
         cen = []
         for k in range(res.n_targets):
