@@ -309,3 +309,31 @@ def test_navigator_steady_setpoint_holds_until_leg_reached_says_so():
                 deferred += 1
     # exact, not merely safe: it defers only at the acceptance itself (within NEAR_M of the radius)
     assert accepted > 1000 and held > 1000 and deferred == 0
+
+
+def test_float32_waypoints_are_accepted_where_leg_reached_says():
+    """A mission given in numpy float32 (a planner's array rows): positions micrometres outside the acceptance
+    radius, where float32 distance arithmetic in `update` would accept while `leg_reached` (float64) holds."""
+    import copy
+
+    from cosim.autopilot.navigator import Navigator, leg_reached
+    from cosim.autopilot.step import NEAR_M
+
+    rng = np.random.default_rng(3)
+    disagreements = probes = 0
+    for _ in range(200):
+        wp = Waypoint(np.float32(rng.uniform(-3000, 3000)), np.float32(rng.uniform(500, 3000)))
+        nav = Navigator(100.0, wp_radius_m=90.0)
+        nav.set_mission([wp], 0.0, 0.0)
+        sp, _, radius, turn, least = nav.steady()
+        l1 = 200.0  # the last waypoint: accepted within min(90, L1) = 90 m
+        for _ in range(50):
+            b = float(rng.uniform(0.0, 2 * math.pi))
+            r = 90.0 + float(rng.uniform(1e-6, 1e-5))
+            e, n = float(wp.east_m) + r * math.sin(b), float(wp.north_m) + r * math.cos(b)
+            if leg_reached(0.0, 0.0, sp.next_e, sp.next_n, e, n, l1, radius, turn, least, NEAR_M):
+                continue
+            probes += 1
+            _, reached = copy.deepcopy(nav).update(e, n, 0.0, l1)
+            disagreements += reached
+    assert probes > 1000 and disagreements == 0

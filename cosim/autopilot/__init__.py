@@ -228,8 +228,9 @@ class Autopilot:
 
     def steady_setpoint(self) -> tuple[NavSetpoint, int, float, float, float, float] | None:
         """What `update` flies while nothing changes: (setpoint, gate, radius, turn, least radius, airspeed
-        setpoint), the first five from the navigator's `steady`, or None when this tick may decide something (the climb-out, a mission just done,
-        a navigator state that moves). Records the setpoint and airspeed as `update` would."""
+        setpoint), the first five from the navigator's `steady`, or None when this tick may decide something
+        (the climb-out, a mission just done, a navigator state that moves). Records the setpoint and airspeed
+        as `update` would."""
         mode = self.commander.mode
         if mode == _cmd.TAKEOFF:
             return None

@@ -30,6 +30,7 @@ home. The navigator holds the mission state; its output is a frozen `NavSetpoint
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -86,6 +87,15 @@ def leg_reached(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n, l1_m, wp_radius_m, tur
             or passed_line(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n))
 
 
+def _float_position(wp):
+    """The waypoint with its east/north as Python floats: numpy float32 coordinates would make `update`'s
+    distances float32 arithmetic (a Python float meeting a float32 stays float32), some 1e-5 m off the
+    float64 distance the compiled tick's `leg_reached` computes, so the two could disagree on an acceptance."""
+    if type(wp.east_m) is float and type(wp.north_m) is float:
+        return wp
+    return dataclasses.replace(wp, east_m=float(wp.east_m), north_m=float(wp.north_m))
+
+
 class Navigator:
     def __init__(self, altitude_m: float, home_e: float = 0.0, home_n: float = 0.0,
                  loiter_radius_m: float = LOITER_RADIUS_M, wp_radius_m: float = WP_RADIUS_M):
@@ -109,7 +119,7 @@ class Navigator:
 
     # -- commands -----------------------------------------------------------------------------------
     def set_mission(self, waypoints, pos_e: float, pos_n: float) -> None:
-        self.waypoints = list(waypoints)
+        self.waypoints = [_float_position(wp) for wp in waypoints]
         self.index = 0
         self.prev = (pos_e, pos_n)
         self.loiter_until_s = None
@@ -160,7 +170,7 @@ class Navigator:
         if (speed is not None and self.speed_mps != float(speed)) or getattr(wp, "land", False) \
                 or wp.acceptance_m is not None:
             return None
-        # update's radius: at least 5 m before a turn onto a next leg; the last waypoint counts as a 180 deg turn
+        # update's radius: at least 5 m before a turn onto a next leg; the last one counts as a 90 deg turn
         least = 5.0 if self.index + 1 < len(self.waypoints) else 0.0
         return (NavSetpoint("track", self.prev[0], self.prev[1], wp.east_m, wp.north_m, self._alt(wp)), GATE_LEG,
                 self.wp_radius_m, self._turn_at(wp), least)

@@ -52,6 +52,8 @@ NEAR_WH = 1e-9  # likewise an energy
 (S_LOITER, S_A_E, S_A_N, S_B_E, S_B_N, S_RADIUS, S_DIRECTION, S_GATE, S_GATE_R, S_HOME_E, S_HOME_N, S_ACCEPT,
  S_RTL, S_RET_WH, S_RET_M, S_REACHABLE, S_ENERGY_FS, S_RESERVE_WH, S_MARGIN, S_AREA, S_KALMAN, S_NEXT_GPS_S,
  S_FIX_DT_S, S_DT_S, S_T_END_S, S_BANK_LIM, S_TURN, S_LEAST_R) = range(28)
+# S_GATE_R is Navigator.steady's radius: the waypoint radius (GATE_LEG, with S_TURN and S_LEAST_R for
+# leg_reached) or the loiter radius about home (GATE_HOME)
 STEADY_SIZE = 28
 
 
