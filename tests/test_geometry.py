@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from cosim.geo import CellGrid, LocalFrame, destination, distance_m
 from cosim.sensor import RectFootprint, nadir_footprint_side_m
@@ -13,11 +13,16 @@ FRAME = LocalFrame(53.722827, 7.192965)
 
 
 @given(st.floats(-120_000, 120_000), st.floats(-120_000, 120_000))
+@example(0.0, 0.0003538565478251898)  # a fresh clone's hypothesis run drew this one
 @settings(max_examples=60, deadline=None)
 def test_local_frame_round_trip(east_m, north_m):
+    """Exact to 0.1 mm, except within 1 mm of the centre: PROJ's aeqd returns the centre itself for points
+    within EPS10 = 1e-10 rad (0.64 mm on the earth) of it (PROJ src/projections/aeqd.cpp), so there the
+    round trip lands on the centre, under 1 mm off."""
     lat, lon = FRAME.to_latlon(east_m, north_m)
     e2, n2 = FRAME.to_local(lat, lon)
-    assert abs(e2 - east_m) < 1e-4 and abs(n2 - north_m) < 1e-4
+    tol = 1e-4 if math.hypot(east_m, north_m) > 1e-3 else 1e-3
+    assert abs(e2 - east_m) < tol and abs(n2 - north_m) < tol
 
 
 @pytest.mark.parametrize("bearing_deg", [0, 45, 90, 180, 270, 333])
