@@ -560,12 +560,13 @@ def test_a_live_link_numbers_its_own_frames_so_a_ground_station_sees_no_loss():
     got: list[bytes] = []
     stop = threading.Event()
 
-    def read():
-        while not stop.is_set():
+    def read():  # until the queue is empty once the layer has closed: whatever the kernel queued is read
+        while True:
             try:
                 got.append(sock.recv(65536))
             except socket.timeout:
-                pass
+                if stop.is_set():
+                    return
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
@@ -580,8 +581,7 @@ def test_a_live_link_numbers_its_own_frames_so_a_ground_station_sees_no_loss():
             if k % 200 == 199:  # replans: mission transfers on the internal link only
                 layer.set_waypoints([Waypoint(1000.0 * (k // 200), 2000.0), Waypoint(0.0, 0.0)])
     finally:
-        layer.close()
-        time.sleep(0.5)
+        layer.close()  # its link thread has stopped: nothing more is sent
         stop.set()
         reader.join()
         sock.close()
