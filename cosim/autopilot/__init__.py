@@ -44,9 +44,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
-from typing import NamedTuple
 
 from cosim.autopilot import commander as _cmd
 from cosim.autopilot.control import AttitudeLimits, AttitudeSetpoint

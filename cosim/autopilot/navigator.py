@@ -56,8 +56,10 @@ class NavSetpoint(NamedTuple):
     direction: int = 1  # loiter: +1 clockwise
 
 
+@jit()
 def turn_distance_m(wp_radius_m: float, l1_m: float, turn_angle_rad: float) -> float:
-    """ArduPlane's acceptance distance for a waypoint followed by a turn of turn_angle_rad."""
+    """ArduPlane's acceptance distance for a waypoint followed by a turn of turn_angle_rad (compiled: the
+    compiled tick's `leg_reached` calls it too)."""
     d90 = min(wp_radius_m, l1_m)
     a = abs(turn_angle_rad)
     return d90 if a >= 0.5 * math.pi else d90 * a / (0.5 * math.pi)
@@ -80,9 +82,7 @@ def leg_reached(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n, l1_m, wp_radius_m, tur
     max(min_radius_m, turn_distance_m(wp_radius_m, l1_m, turn_rad)) of the waypoint, or past its line.
     Within near_m of the radius counts as reached, so that a last-bit difference of a distance (numba's
     hypot against Python's) can only defer a tick to the Python navigator, never skip an acceptance."""
-    d90 = min(wp_radius_m, l1_m)
-    a = abs(turn_rad)
-    radius = max(min_radius_m, d90 if a >= 0.5 * math.pi else d90 * a / (0.5 * math.pi))
+    radius = max(min_radius_m, turn_distance_m(wp_radius_m, l1_m, turn_rad))
     return (math.hypot(pos_e - wp_e, pos_n - wp_n) <= radius + near_m
             or passed_line(prev_e, prev_n, wp_e, wp_n, pos_e, pos_n))
 
