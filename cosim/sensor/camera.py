@@ -59,13 +59,15 @@ MOUNTINGS = ("strapdown", "gimbal")
 _RANGE_POLYGON_SIDES = 64  # range limit of a degraded frame: an inscribed 64-gon, at most 0.12 % short of R
 
 
-def _dcm_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[list[float]]:
+@jit()
+def _dcm_rows(roll_rad, pitch_rad, yaw_rad):
+    """`dcm_body_to_ned`'s rows as three tuples (compiled: `_pose_corners` calls it every sensor frame)."""
     cr, sr = math.cos(roll_rad), math.sin(roll_rad)
     ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
     cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
-    return [[ct * cp, sr * st * cp - cr * sp, cr * st * cp + sr * sp],
-            [ct * sp, sr * st * sp + cr * cp, cr * st * sp - sr * cp],
-            [-st, sr * ct, cr * ct]]
+    return ((ct * cp, sr * st * cp - cr * sp, cr * st * cp + sr * sp),
+            (ct * sp, sr * st * sp + cr * cp, cr * st * sp - sr * cp),
+            (-st, sr * ct, cr * ct))
 
 
 def dcm_body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
@@ -79,7 +81,7 @@ def dcm_body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.nda
     with r = roll, t = pitch, p = yaw (heading, clockwise from north). Body x forward, y right, z down:
     positive roll is right wing down, positive pitch nose up.
     """
-    return np.array(_dcm_rows(roll_rad, pitch_rad, yaw_rad))
+    return np.array(_dcm_rows(float(roll_rad), float(pitch_rad), float(yaw_rad)))
 
 
 def camera_corner_rays_body(hfov_deg: float, vfov_deg: float) -> np.ndarray:
@@ -184,7 +186,7 @@ def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfo
                                  float(yaw_rad), rays_b, float(range_m))
     bore = None
     if boresight:  # the optical axis is body z
-        rows = _dcm_rows(roll_rad, pitch_rad, yaw_rad)
+        rows = _dcm_rows(float(roll_rad), float(pitch_rad), float(yaw_rad))
         bore_n, bore_e = _clip_to_range(rows[0][2], rows[1][2], rows[2][2], alt_m, range_m)
         bore = (east_m + bore_e, north_m + bore_n)
     if hit:
@@ -192,7 +194,7 @@ def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfo
     # Degraded: the range polygon (east, north offsets from nadir) cut by the pyramid's four side planes.
     # A ground point g = nadir + (de, dn) seen from p = nadir + (0, 0, -h) lies inside side i when
     # n_i . (dn, de, h) >= 0; with fov < 180 deg the four half-spaces bound just the forward nappe.
-    c_nb = np.array(_dcm_rows(roll_rad, pitch_rad, yaw_rad))
+    c_nb = np.array(_dcm_rows(float(roll_rad), float(pitch_rad), float(yaw_rad)))
     rays = rays_b @ c_nb.T  # rows: corner rays in NED
     b = c_nb[:, 2]
     angles = np.arange(_RANGE_POLYGON_SIDES) * (2.0 * math.pi / _RANGE_POLYGON_SIDES)
@@ -212,12 +214,7 @@ def _pose_corners(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, rays_b, 
     """Where the four body-frame corner rays rays_b, turned to NED by C_nb (`dcm_body_to_ned`), meet the sea,
     rows (east, north), and whether all of them do within range. Compares h |d_hor| <= R d_down rather
     than dividing, so a ray at the horizon never makes an infinity."""
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
-    cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
-    c00, c01, c02 = ct * cp, sr * st * cp - cr * sp, cr * st * cp + sr * sp
-    c10, c11, c12 = ct * sp, sr * st * sp + cr * cp, cr * st * sp - sr * cp
-    c20, c21, c22 = -st, sr * ct, cr * ct
+    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = _dcm_rows(roll_rad, pitch_rad, yaw_rad)
     out = np.empty((4, 2))
     for i in range(4):
         bx, by, bz = rays_b[i, 0], rays_b[i, 1], rays_b[i, 2]
