@@ -12,9 +12,7 @@ import math
 
 import numpy as np
 
-from cosim.jit import jit
-
-_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+from cosim.jit import KERNEL_DTYPES, jit
 
 
 def centroid(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
@@ -73,7 +71,7 @@ def probability_grid(east_m, north_m, weights, e0_m: float, n0_m: float, cell_m:
     float32, as numpy computes them), the same sums as the numpy formulation, bit for bit."""
     east_m, north_m = np.asarray(east_m), np.asarray(north_m)
     w = np.asarray(weights, dtype=float)
-    if east_m.dtype in _KERNEL_DTYPES and north_m.dtype == east_m.dtype and east_m.shape == w.shape:
+    if east_m.dtype in KERNEL_DTYPES and north_m.dtype == east_m.dtype and east_m.shape == w.shape:
         t = east_m.dtype.type
         return _grid_sum(east_m, north_m, w, t(e0_m), t(n0_m), t(cell_m), int(nx), int(ny))
     i = np.floor((east_m - e0_m) / cell_m).astype(np.int64)

@@ -13,6 +13,11 @@ import os
 import sys
 
 import numba
+import numpy as np
+
+# The position arrays' dtypes the compiled kernels take (one specialisation each: the drift's float32 rows and
+# float64 ones); any other goes the numpy way.
+KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def jit(depends: tuple[str, ...] = (), **options):
@@ -57,4 +62,4 @@ def _flush_if_changed(kernel, func, depends: tuple[str, ...]) -> None:
             pass  # an unwritable cache folder: numba then recompiles as it must
 
 
-__all__ = ["jit"]
+__all__ = ["KERNEL_DTYPES", "jit"]

@@ -42,7 +42,7 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
 from cosim import belief
-from cosim.jit import jit
+from cosim.jit import KERNEL_DTYPES, jit
 from planners import preset, register
 from planners.base import Options, Plan, TargetView, View, Waypoint
 from planners.common import (TargetCycle, cell_waypoints, fly_home, move_time_s, path_time_s,
@@ -294,7 +294,7 @@ def eta_square_binned(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarr
     # Stray or undefined positions go in one far bin: they can only make the square larger.
     far_bins = 1e6
     e, n, w = np.asarray(east_m), np.asarray(north_m), np.asarray(w, dtype=float)
-    if e.dtype in _FLOAT_DTYPES and n.dtype == e.dtype and e.shape == w.shape:
+    if e.dtype in KERNEL_DTYPES and n.dtype == e.dtype and e.shape == w.shape:
         t = e.dtype.type  # the positions' own precision, as numpy computes with them
         k = _chebyshev_bin(e, n, w, t(ce), t(cn), t(bin_m), t(far_bins), float(eta))
         return ce, cn, (k + 1) * bin_m
@@ -304,13 +304,10 @@ def eta_square_binned(east_m: np.ndarray, north_m: np.ndarray, weights: np.ndarr
     return ce, cn, (k + 1) * bin_m
 
 
-_FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
-
-
 def warm_belief_kernels() -> None:
     """Load (or compile) the belief kernels every plan uses, for the drift's float32 positions and float64
     ones, once per process in a planner's constructor rather than inside its first timed plan()."""
-    for dtype in _FLOAT_DTYPES:
+    for dtype in KERNEL_DTYPES:
         e = np.zeros(1, dtype=dtype)
         belief.probability_grid(e, e, np.ones(1), 0.0, 0.0, 1.0, 1, 1)
         eta_square_binned(e, e, np.ones(1), 0.5, 1.0)

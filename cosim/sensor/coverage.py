@@ -13,9 +13,9 @@ from functools import cached_property
 
 import numpy as np
 
-from cosim.jit import jit
+from cosim.jit import KERNEL_DTYPES, jit
 from cosim.sensor.camera import MOUNTINGS, Camera, GroundProjection, Pose, _project
-from cosim.sensor.kernels import (_KERNEL_DTYPES, _NOT_CONVEX, _coverage_geometry, _indices_inside, _inside,
+from cosim.sensor.kernels import (_NOT_CONVEX, _coverage_geometry, _indices_inside, _inside,
                                   _inside_of, _point_inside, _polygon_setup, _prefilter_box, convex_hull_en)
 
 
@@ -122,7 +122,7 @@ class TiledCloud:
 
     def __init__(self, e0, n0, e1, n1):
         rows = [np.asarray(a) for a in (e0, n0, e1, n1)]
-        if not (rows[0].dtype in _KERNEL_DTYPES and all(a.dtype == rows[0].dtype for a in rows)):
+        if not (rows[0].dtype in KERNEL_DTYPES and all(a.dtype == rows[0].dtype for a in rows)):
             rows = [a.astype(float) for a in rows]
         self.rows = tuple(np.ascontiguousarray(a) for a in rows)
         self.order, self.starts, self.boxes = _tile_cloud(*self.rows, _TILE_PARTICLES, _TILE_SUBINTERVALS)
@@ -193,7 +193,7 @@ class _ConvexTest:
         `flatnonzero(contains(*positions))`, bit for bit, without making the positions: one pass over the
         particles. The rows are 1-d arrays of one float dtype (float32 or float64, the precision the
         positions are formed in; anything else is taken as float64)."""
-        if not (e0.dtype in _KERNEL_DTYPES and n0.dtype == e0.dtype and e1.dtype == e0.dtype
+        if not (e0.dtype in KERNEL_DTYPES and n0.dtype == e0.dtype and e1.dtype == e0.dtype
                 and n1.dtype == e0.dtype):
             e0, n0, e1, n1 = (np.asarray(a, dtype=float) for a in (e0, n0, e1, n1))
         if frac == 0.0:  # exactly the first output, as DriftResult.positions takes it

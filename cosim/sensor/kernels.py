@@ -149,8 +149,6 @@ _NOT_CONVEX = "PolygonFootprint needs a convex polygon; take convex_hull_en(corn
 
 # --- The containment test, compiled ------------------------------------------------------------------
 
-_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
-
 
 @jit(inline="always")
 def _mark_convex(e, n, g, lo, hi, flag):
