@@ -29,8 +29,8 @@ T0 = datetime(2024, 6, 1, 12, tzinfo=timezone.utc)
 def uploads() -> None:
     port = free_udp_port()
     v = Vehicle()
-    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}"]).start()
-    gcs = GroundStation(f"udpin://127.0.0.1:{port}")
+    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}"])
+    gcs = GroundStation(f"udpin://127.0.0.1:{port}", on_listening=link.start)
     try:
         for n in (10, 100, 1000):
             items = waypoints_to_items([Waypoint(10.0 * i, 5.0 * (i % 7)) for i in range(n)], FRAME, 100.0,

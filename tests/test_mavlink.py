@@ -17,7 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from cosim.geo import LocalFrame
-from cosim.mavlink.vehicle import HEARTBEAT_PERIOD_S, UdpVehicleLink, Vehicle, free_udp_port
+from cosim.mavlink.vehicle import HEARTBEAT_PERIOD_S, ITEM_TIMEOUT_S, UdpVehicleLink, Vehicle, free_udp_port
 from cosim.mission import (DO_CHANGE_SPEED, FENCE, MISSION, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, RALLY, Item,
                            fence_items, items_to_waypoints, rally_items, waypoints_to_items)
 from planners.base import Waypoint
@@ -133,6 +133,64 @@ def test_out_of_order_item_is_re_requested_and_a_timeout_re_requests_then_cancel
     b.vehicle.tick()
     assert [a.type for a in b.take("MISSION_ACK")] == [M.MAV_MISSION_OPERATION_CANCELLED]
     assert b.vehicle.lists[MISSION] == [] and b.commits == []
+
+
+def test_next_due_is_the_earliest_wall_clock_duty_and_tick_meets_it():
+    """The link sleeps until `next_due_s` (or a datagram): at that moment `tick` must have its duty, and
+    not before. Heartbeat and MISSION_CURRENT once a second; during an upload the item timeout."""
+    b = Bench()
+    b.clock.t = 10.0
+    assert b.vehicle.next_due_s() == 0.0  # a fresh vehicle announces itself at once
+    b.vehicle.tick()
+    assert len(b.take("HEARTBEAT")) == 1
+    assert b.vehicle.next_due_s() == pytest.approx(10.0 + HEARTBEAT_PERIOD_S)
+    b.clock.t = 10.1
+    items = sample_items(4)
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))  # item 0 requested at 10.1
+    assert b.vehicle.next_due_s() == pytest.approx(10.1 + ITEM_TIMEOUT_S)
+    b.clock.t = 10.1 + ITEM_TIMEOUT_S - 1e-6  # just before: nothing is due
+    b.take()
+    b.vehicle.tick()
+    assert b.take() == []
+    b.clock.t = b.vehicle.next_due_s()  # at the deadline the re-request goes out
+    b.vehicle.tick()
+    assert [m.seq for m in b.take("MISSION_REQUEST_INT")] == [0]
+    assert b.vehicle.next_due_s() == pytest.approx(b.clock.t + ITEM_TIMEOUT_S)
+    b.upload(items)
+    assert b.vehicle.next_due_s() == pytest.approx(10.0 + HEARTBEAT_PERIOD_S)  # committed: no timeout left
+
+
+def test_udp_link_sleeps_until_a_duty_instead_of_polling_and_closes_at_once():
+    """The vehicle thread wakes for datagrams and its next duty only (each wake takes the GIL from the
+    simulation thread); a 60 s poll bound must not hold up close()."""
+    import select as _select
+
+    import cosim.mavlink.vehicle as vehicle_module
+
+    wakes = []
+
+    class Counting:
+        @staticmethod
+        def select(r, w, x, t):
+            wakes.append(t)
+            return _select.select(r, w, x, t)
+
+    v = Vehicle()
+    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{free_udp_port()}"], poll_s=60.0)
+    real = vehicle_module.select
+    vehicle_module.select = Counting
+    try:
+        link.start()
+        deadline = time.monotonic() + 120.0  # a generous bound on a condition, never a fixed wait
+        while len(wakes) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        link.close()
+    finally:
+        vehicle_module.select = real
+    assert not link._thread.is_alive()  # woken by close(), not by the 60 s bound
+    # every sleep but the first (due at once) lasts until the next heartbeat: a polling loop would sleep 50 ms
+    assert all(t > 0.5 * HEARTBEAT_PERIOD_S for t in wakes[1:3])
+    assert v.stats["tx"] >= 2  # and the heartbeats went out
 
 
 def test_repeated_last_item_is_re_acked_and_count_zero_clears():
@@ -273,8 +331,8 @@ def _link(**kw):
 
     port = free_udp_port()
     v = Vehicle(**kw)
-    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}"]).start()
-    gcs = GroundStation(f"udpin://127.0.0.1:{port}")
+    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}"])
+    gcs = GroundStation(f"udpin://127.0.0.1:{port}", on_listening=link.start)
     return v, link, gcs
 
 

@@ -226,8 +226,8 @@ def test_over_udp_mavsdk_flies_while_strangers_are_refused_and_signing_holds():
 
     port, live = free_udp_port(), free_udp_port()
     v = Vehicle(signing_key=KEY)
-    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}", f"udpin:127.0.0.1:{live}"]).start()
-    gcs = GroundStation(f"udpin://127.0.0.1:{port}")
+    link = UdpVehicleLink(v, [f"udpout:127.0.0.1:{port}", f"udpin:127.0.0.1:{live}"])
+    gcs = GroundStation(f"udpin://127.0.0.1:{port}", on_listening=link.start)
     peers = []
     try:
         items = _items(6)

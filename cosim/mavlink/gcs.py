@@ -51,7 +51,10 @@ def same_items(a, b) -> bool:
 
 class GroundStation:
     def __init__(self, url: str = "udpin://127.0.0.1:14540", connect_timeout_s: float = 10.0,
-                 attempts: int = 3, quiet: bool = True):
+                 attempts: int = 3, quiet: bool = True, on_listening=None):
+        """Connect and wait for an autopilot's heartbeat. `on_listening()` runs once the connection is bound,
+        before the wait: start a local vehicle's link there, so its first heartbeat (sent the moment its
+        thread starts, then once a second) reaches a ground station that is already listening."""
         from mavsdk import ComponentType, Configuration, Mavsdk
         from mavsdk.plugins.mission_raw import MissionRaw
 
@@ -61,6 +64,8 @@ class GroundStation:
         self.attempts = attempts
         self.mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         self.mavsdk.add_any_connection(url)
+        if on_listening is not None:
+            on_listening()
         self.system = self.mavsdk.first_autopilot(connect_timeout_s)
         if self.system is None:
             self.mavsdk.destroy()

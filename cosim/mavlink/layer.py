@@ -35,9 +35,6 @@ TELEMETRY_SLOW_PERIOD_S = 5.0  # status, battery, home, MISSION_CURRENT
 # A turn point this close to the last position item of the flown mission is left out: a replan just after a
 # waypoint (the corner it would cut is shorter than the track's own wander).
 TURN_POINT_MIN_M = 25.0
-# The vehicle thread wakes on every datagram anyway; the poll only paces its wall-clock duties (1 Hz heartbeat,
-# 250 ms item timeouts), so 50 ms is ample, and fewer wake-ups take the GIL from the loop less often.
-LINK_POLL_S = 0.05
 
 
 @dataclass
@@ -229,9 +226,10 @@ class MavlinkMissionLayer:
         live = [live] if isinstance(live, str) else list(live or [])
         # the streams go to the live links only (the tlog records them all the same): see vehicle.TELEMETRY
         self.link = UdpVehicleLink(self.vehicle, [f"udpout:127.0.0.1:{port}", *live],
-                                   telemetry_to=list(range(1, 1 + len(live))), poll_s=LINK_POLL_S).start()
+                                   telemetry_to=list(range(1, 1 + len(live))))
         try:
-            self.gcs = GroundStation(f"udpin://127.0.0.1:{port}", connect_timeout_s=connect_timeout_s)
+            self.gcs = GroundStation(f"udpin://127.0.0.1:{port}", connect_timeout_s=connect_timeout_s,
+                                     on_listening=self.link.start)
         except Exception:
             self.link.close()
             raise
