@@ -14,7 +14,8 @@ disturbed one). The same ratios by CPU time (every thread of the process, MAVSDK
 JSBSim's CPU time) follow: on a loaded machine they move less than the wall-clock ones. For context it
 also flies the scenario's flight model alone (the same aircraft, estimator, turbulence and camera
 footprint, on a lawnmower, for as long as the loop flew) with no sensing, belief, planner or MAVLink: the
-ceiling any loop around that flight model can reach.
+ceiling any loop around that flight model can reach, and the loop without MAVLink beside an idle connected
+mission layer (what the link's threads cost the simulation thread when nothing is sent).
 
     python benchmarks/bench_cosim.py
 """
@@ -72,6 +73,24 @@ def flight_alone_s(sc, inst, sim_s: float) -> tuple[float, float]:
     return time.perf_counter() - t0, cpu_s() - c0
 
 
+def loop_beside_idle_link_s(sc, inst, cloud) -> float:
+    """Wall s of the loop without MAVLink while a connected mission layer (vehicle thread, MAVSDK ground
+    station, a mission started) idles beside it in the same process: what the link's threads cost the
+    simulation thread when there is no traffic (a vehicle thread polling at 20 Hz made this 30-40 % slower)."""
+    from cosim.mavlink.layer import MavlinkMissionLayer
+
+    grid = CellGrid(sc.search.cell_m, sc.search.grid_size_m / 2.0)
+    idle = MavlinkMissionLayer(_flight.from_scenario(sc.search.flight, sc, inst, grid, (0.0, 0.0)), inst.frame,
+                               airspeed_mps=sc.uav.airspeed_mps)
+    try:
+        idle.set_waypoints([Waypoint(1000.0, 1000.0), Waypoint(2000.0, 2000.0)])
+        t0 = time.perf_counter()
+        loop.run(sc, instance=inst, drift_result=cloud, mavlink=False)
+        return time.perf_counter() - t0
+    finally:
+        idle.close()
+
+
 _preload()
 sc = scenario.load("paper-10km").with_overrides(
     targets={"count": 2}, uav={"endurance_s": 3600.0}, search={"flight": "jsbsim", "planner": "bnb35"})
@@ -88,7 +107,7 @@ print(f"warm-up run (kernels loaded or compiled): {time.perf_counter() - t0:.1f}
 ROUNDS = 2
 TARGETS = {"full loop": 0.5, "full loop + MAVLink": 0.55}
 bare = bare_cpu = 0.0
-alone = alone_cpu = float("inf")
+alone = alone_cpu = beside = float("inf")
 best: dict[str, tuple] = {}
 for _ in range(ROUNDS):
     b, bc = bare_steps_per_s()
@@ -102,6 +121,7 @@ for _ in range(ROUNDS):
         best[label] = best[label][:2] + (min(cpu, best[label][2]),)
     w, c = flight_alone_s(sc, inst, best["full loop"][0].sim_time_s)
     alone, alone_cpu = min(alone, w), min(alone_cpu, c)
+    beside = min(beside, loop_beside_idle_link_s(sc, inst, cloud))
 results = [(label, res, wall, cpu) for label, (res, wall, cpu) in best.items()]
 
 print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time), best of "
@@ -118,3 +138,6 @@ sim_s = best["full loop"][0].sim_time_s
 print(f"context, the flight model alone (autopilot tick, plant, camera footprint; no sensing, belief, planner or "
       f"MAVLink): {sim_s * PHYSICS_HZ / alone:9.0f} steps/s, ratio to bare {sim_s * PHYSICS_HZ / alone / bare:.2f} "
       f"(by CPU {sim_s * PHYSICS_HZ / alone_cpu / bare_cpu:.2f}): the ceiling of any loop around it")
+print(f"context, the loop beside an idle MAVLink link in the same process (vehicle thread and MAVSDK connected, "
+      f"a mission started, no traffic): {beside:.2f} s against {best['full loop'][1]:.2f} s alone, ratio "
+      f"{best['full loop'][1] / beside:.2f} (1.00: the idle link costs the simulation thread nothing)")
