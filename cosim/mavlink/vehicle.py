@@ -810,10 +810,10 @@ class UdpVehicleLink:
         `internal_endpoint`: the index of the mission layer's own link (its MAVSDK ground station is trusted
         there only, and it is never signed); None if every endpoint leads elsewhere.
         `poll_s`: the longest the thread sleeps. It wakes on every datagram and at the vehicle's next duty
-        (`Vehicle.next_due_s`), so this only bounds how late it notices `close`; nothing polls. Each wake takes
-        the GIL from the simulation thread, and on a two-core machine a 20 Hz poll made the loop's flight
-        30-40 % slower (the simulation thread is woken off its core and refills its caches: the same flight
-        3.7 s alone, 4.8-5.2 s beside an idle link polling at 50 ms, 4.0-4.9 s at 1 s)."""
+        (`Vehicle.next_due_s`), so this only bounds how late it notices `close` if the wake-up datagram were
+        lost; nothing polls. Each wake takes the GIL from the simulation thread: on the 2-core development
+        machine the loop's flight took 3.7 s alone and 4.8-5.2 s beside an idle link polling at 50 ms
+        (benchmarks/bench_cosim.py prints the loop beside an idle link)."""
         self.vehicle = vehicle
         self.internal_endpoint = internal_endpoint
         vehicle.is_internal_addr = lambda addr: (internal_endpoint is not None and isinstance(addr, tuple)
