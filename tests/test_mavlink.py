@@ -158,6 +158,16 @@ def test_next_due_is_the_earliest_wall_clock_duty_and_tick_meets_it():
     assert b.vehicle.next_due_s() == pytest.approx(b.clock.t + ITEM_TIMEOUT_S)
     b.upload(items)
     assert b.vehicle.next_due_s() == pytest.approx(10.0 + HEARTBEAT_PERIOD_S)  # committed: no timeout left
+    # a request time where now - last < timeout still holds at now = last + timeout (rounding): the deadline
+    # and tick's test are the same expression, so the link never wakes to find nothing due
+    b.clock.t = 16383.893157804452
+    b.vehicle.tick()  # the heartbeat due since 11 s goes out
+    b.tx(M.MAVLink_mission_count_message(1, 1, len(items), MISSION))
+    b.take()
+    assert b.vehicle.next_due_s() == b.clock.t + ITEM_TIMEOUT_S
+    b.clock.t = b.vehicle.next_due_s()
+    b.vehicle.tick()
+    assert [m.seq for m in b.take("MISSION_REQUEST_INT")] == [0]
 
 
 def test_udp_link_sleeps_until_a_duty_instead_of_polling_and_closes_at_once():
@@ -184,13 +194,20 @@ def test_udp_link_sleeps_until_a_duty_instead_of_polling_and_closes_at_once():
         deadline = time.monotonic() + 120.0  # a generous bound on a condition, never a fixed wait
         while len(wakes) < 3 and time.monotonic() < deadline:
             time.sleep(0.05)
+        assert len(wakes) >= 3
+        # every sleep but the first (due at once) lasts until the next heartbeat: a polling loop sleeps 50 ms
+        assert all(t > 0.5 * HEARTBEAT_PERIOD_S for t in wakes[1:3])
+        assert v.stats["tx"] >= 2  # and the heartbeats went out
+        with v.lock:  # no duty left: the thread's next sleep is the 60 s bound, which only close() may cut
+            v._next_hb_s = v._next_mc_s = math.inf
+        n = len(wakes)
+        while time.monotonic() < deadline and not any(t >= 59.0 for t in wakes[n:]):
+            time.sleep(0.05)
+        assert any(t >= 59.0 for t in wakes[n:])
         link.close()
     finally:
         vehicle_module.select = real
-    assert not link._thread.is_alive()  # woken by close(), not by the 60 s bound
-    # every sleep but the first (due at once) lasts until the next heartbeat: a polling loop would sleep 50 ms
-    assert all(t > 0.5 * HEARTBEAT_PERIOD_S for t in wakes[1:3])
-    assert v.stats["tx"] >= 2  # and the heartbeats went out
+    assert not link._thread.is_alive()  # woken by close(), not by the 60 s bound (close joins for 2 s)
 
 
 def test_repeated_last_item_is_re_acked_and_count_zero_clears():

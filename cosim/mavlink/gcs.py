@@ -63,10 +63,14 @@ class GroundStation:
         self.url = url
         self.attempts = attempts
         self.mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        self.mavsdk.add_any_connection(url)
-        if on_listening is not None:
-            on_listening()
-        self.system = self.mavsdk.first_autopilot(connect_timeout_s)
+        try:
+            self.mavsdk.add_any_connection(url)
+            if on_listening is not None:
+                on_listening()
+            self.system = self.mavsdk.first_autopilot(connect_timeout_s)
+        except BaseException:
+            self.mavsdk.destroy()
+            raise
         if self.system is None:
             self.mavsdk.destroy()
             raise GcsError(f"no autopilot heartbeat on {url} within {connect_timeout_s} s")

@@ -293,7 +293,7 @@ class Vehicle:
                 self._next_mc_s = now + MISSION_CURRENT_PERIOD_S
                 self._send(self.mission_current_msg())
             for key, up in list(self._uploads.items()):
-                if now - up.last_s < self.item_timeout_s:
+                if now < up.last_s + self.item_timeout_s:  # the deadline next_due_s gives, to the last bit
                     continue
                 if up.retries >= self.retries:
                     del self._uploads[key]
