@@ -194,7 +194,7 @@ def _project(east_m, north_m, alt_m, roll_rad, pitch_rad, yaw_rad, hfov_deg, vfo
     # Degraded: the range polygon (east, north offsets from nadir) cut by the pyramid's four side planes.
     # A ground point g = nadir + (de, dn) seen from p = nadir + (0, 0, -h) lies inside side i when
     # n_i . (dn, de, h) >= 0; with fov < 180 deg the four half-spaces bound just the forward nappe.
-    c_nb = np.array(_dcm_rows(float(roll_rad), float(pitch_rad), float(yaw_rad)))
+    c_nb = dcm_body_to_ned(roll_rad, pitch_rad, yaw_rad)
     rays = rays_b @ c_nb.T  # rows: corner rays in NED
     b = c_nb[:, 2]
     angles = np.arange(_RANGE_POLYGON_SIDES) * (2.0 * math.pi / _RANGE_POLYGON_SIDES)
