@@ -15,7 +15,9 @@ JSBSim's CPU time) follow: on a loaded machine they move less than the wall-cloc
 also flies the scenario's flight model alone (the same aircraft, estimator, turbulence and camera
 footprint, on a lawnmower, for as long as the loop flew) with no sensing, belief, planner or MAVLink: the
 ceiling any loop around that flight model can reach, and the loop without MAVLink beside an idle connected
-mission layer (what the link's threads cost the simulation thread when nothing is sent).
+mission layer (what the link's threads cost the simulation thread when nothing is sent), and where the MAVLink
+path's extra time goes: the simulation thread's own CPU time against the loop's, the other threads', the transfers,
+and the MAVLink path with the transfers' core sharing (`cosim.mavlink.affinity`) off, against it on.
 
     python benchmarks/bench_cosim.py
 """
@@ -30,6 +32,7 @@ from cosim import flight as _flight
 from cosim.campaign import _preload
 from cosim.flight import aircraft as ac
 from cosim.geo import CellGrid
+from cosim.mavlink import affinity
 from planners.base import Waypoint
 
 PHYSICS_HZ = 120
@@ -107,22 +110,29 @@ print(f"warm-up run (kernels loaded or compiled): {time.perf_counter() - t0:.1f}
 ROUNDS = 2
 TARGETS = {"full loop": 0.5, "full loop + MAVLink": 0.55}
 bare = bare_cpu = 0.0
-alone = alone_cpu = beside = float("inf")
+alone = alone_cpu = beside = unshared = float("inf")
 best: dict[str, tuple] = {}
 for _ in range(ROUNDS):
     b, bc = bare_steps_per_s()
     bare, bare_cpu = max(bare, b), max(bare_cpu, bc)
     for label, mavlink in (("full loop", False), ("full loop + MAVLink", True)):
-        t0, c0 = time.perf_counter(), cpu_s()
+        t0, c0, s0 = time.perf_counter(), cpu_s(), time.thread_time()
         res = loop.run(sc, instance=inst, drift_result=cloud, mavlink=mavlink)
-        wall, cpu = time.perf_counter() - t0, cpu_s() - c0
+        wall, cpu, sim_cpu = time.perf_counter() - t0, cpu_s() - c0, time.thread_time() - s0
         if label not in best or wall < best[label][1]:
-            best[label] = (res, wall, best.get(label, (None, None, cpu))[2])
-        best[label] = best[label][:2] + (min(cpu, best[label][2]),)
+            best[label] = (res, wall, best.get(label, (None, None, cpu))[2], (sim_cpu, cpu - sim_cpu))
+        best[label] = best[label][:2] + (min(cpu, best[label][2]), best[label][3])
     w, c = flight_alone_s(sc, inst, best["full loop"][0].sim_time_s)
     alone, alone_cpu = min(alone, w), min(alone_cpu, c)
     beside = min(beside, loop_beside_idle_link_s(sc, inst, cloud))
-results = [(label, res, wall, cpu) for label, (res, wall, cpu) in best.items()]
+    affinity.SHARE_CORE = False  # the MAVLink path as it was before the transfers shared a core
+    try:
+        t0 = time.perf_counter()
+        loop.run(sc, instance=inst, drift_result=cloud, mavlink=True)
+        unshared = min(unshared, time.perf_counter() - t0)
+    finally:
+        affinity.SHARE_CORE = True
+results = [(label, res, wall, cpu) for label, (res, wall, cpu, _) in best.items()]
 
 print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time), best of "
       f"{ROUNDS * BARE_REPEATS} minutes simulated; loops: best of {ROUNDS} rounds")
@@ -134,6 +144,14 @@ for label, res, wall, cpu in results:
     print(f"  ratio to bare:       {full / bare:9.2f}  (target >= {TARGETS[label]}); by CPU time "
           f"{res.sim_time_s * PHYSICS_HZ / cpu / bare_cpu:.2f} (bare {bare_cpu:.0f} steps per CPU s); a 2 h "
           f"search takes {7200.0 / (res.sim_time_s / wall):.1f} s wall (target >= 300 x real time)")
+(sim_loop, _), (sim_mav, others) = best["full loop"][3], best["full loop + MAVLink"][3]
+print(f"context, where the MAVLink path's extra time goes (best rounds): the simulation thread's own CPU "
+      f"{sim_mav:.2f} s against {sim_loop:.2f} s in the loop, every other thread (vehicle link, MAVSDK) "
+      f"{others:.2f} s; the lockstep transfers "
+      f"{sum(t.wall_s for t in best['full loop + MAVLink'][0].mission_log.transfers):.2f} s of wall")
+print(f"context, the MAVLink path without holding each transfer on one core (cosim.mavlink.affinity off): "
+      f"{unshared:.2f} s against {best['full loop + MAVLink'][1]:.2f} s with it, ratio "
+      f"{best['full loop + MAVLink'][1] / unshared:.2f} of the time")
 sim_s = best["full loop"][0].sim_time_s
 print(f"context, the flight model alone (autopilot tick, plant, camera footprint; no sensing, belief, planner or "
       f"MAVLink): {sim_s * PHYSICS_HZ / alone:9.0f} steps/s, ratio to bare {sim_s * PHYSICS_HZ / alone / bare:.2f} "

@@ -558,6 +558,72 @@ def test_mission_layer_flies_what_the_vehicle_committed_and_logs_it(tmp_path):
     assert all((b - a) % 256 == 1 for a, b in zip(vehicle_seqs, vehicle_seqs[1:]))
 
 
+def test_a_transfer_holds_the_simulation_thread_and_the_layers_threads_on_one_core_then_gives_them_back():
+    import threading
+
+    from cosim.flight.pointmass import PointMassFlight
+    from cosim.forcing import ConstantVector, ForcingSource
+    from cosim.mavlink import affinity
+    from cosim.mavlink.gcs import GcsError
+    from cosim.mavlink.layer import MavlinkMissionLayer
+
+    if not affinity.supported() or len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs Linux thread affinity (sched_setaffinity, /proc, sched_getcpu) and two allowed cores")
+    mask = os.sched_getaffinity(0)
+    main = threading.get_native_id()
+
+    def model():
+        calm = ForcingSource(ConstantVector(0.0, 0.0), ConstantVector(0.0, 0.0))
+        return PointMassFlight(frame=FRAME, start_time=T0, forcing=calm, airspeed_mps=18.0, altitude_m=100.0,
+                               endurance_s=3600.0)
+
+    layer = MavlinkMissionLayer(model(), FRAME, (0.0, 0.0), area_half_size_m=3000.0, start_time=T0)
+    try:
+        helpers = set(layer.core.helpers)
+        assert layer.link._thread.native_id in helpers and main not in helpers
+        assert len(helpers) >= 2  # the vehicle link's thread and MAVSDK's
+        seen = []
+        commit = layer.vehicle.on_commit
+
+        def spy(mtype, items):  # runs on the vehicle thread, in the middle of the transfer
+            seen.append((os.sched_getaffinity(main), os.sched_getaffinity(0),
+                         [os.sched_getaffinity(t) for t in helpers]))
+            commit(mtype, items)
+
+        layer.vehicle.on_commit = spy
+        layer.set_waypoints([Waypoint(-500.0, 0.0), Waypoint(500.0, 0.0)])
+        assert len(seen) == 3  # fence, rally, mission
+        for main_during, vehicle_during, helpers_during in seen:
+            assert len(main_during) == 1 and main_during <= mask
+            assert vehicle_during == main_during and all(h == main_during for h in helpers_during)
+        # outside a transfer nothing is held: the caller's own affinity, and the same for the layer's threads
+        assert os.sched_getaffinity(0) == mask
+        assert all(os.sched_getaffinity(t) == mask for t in helpers)
+        for _ in range(5):
+            layer.step()
+        layer.set_waypoints([Waypoint(0.0, 800.0)])  # a replan: one transfer, held the same way
+        assert len(seen) == 4 and len(seen[-1][0]) == 1 and os.sched_getaffinity(0) == mask
+
+        def refused(items, mission_type=MISSION):
+            raise GcsError("upload refused")
+
+        layer.gcs.upload = refused  # a transfer that fails gives the affinity back all the same
+        with pytest.raises(GcsError):
+            layer.set_waypoints([Waypoint(0.0, 900.0)])
+        assert os.sched_getaffinity(0) == mask
+        assert all(os.sched_getaffinity(t) == mask for t in helpers)
+    finally:
+        layer.close()
+
+    off = MavlinkMissionLayer(model(), FRAME, (0.0, 0.0), area_half_size_m=3000.0, start_time=T0, share_core=False)
+    try:
+        assert not off.core.helpers
+        off.set_waypoints([Waypoint(-500.0, 0.0)])
+        assert os.sched_getaffinity(0) == mask
+    finally:
+        off.close()
+
+
 def test_stream_packer_writes_pymavlink_bytes_for_every_stream():
     """The telemetry fast path packs exactly what pymavlink packs, extension fields left out included."""
     from cosim.mavlink.wire import StreamPacker

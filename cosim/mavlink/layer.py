@@ -4,7 +4,8 @@
 waypoints into mission items, uploads them with MAVSDK (ground-station side) over UDP on loopback to our
 vehicle endpoint, starts the mission the first time, and only what the vehicle committed reaches the wrapped
 model's navigator. Transfers are lockstep: the loop thread blocks in MAVSDK (wall clock) while the vehicle
-thread answers, so no simulated time passes. Each frame streams telemetry, MISSION_CURRENT and
+thread answers, so no simulated time passes; for each, the loop thread and the layer's threads share one core
+(`cosim.mavlink.affinity`). Each frame streams telemetry, MISSION_CURRENT and
 MISSION_ITEM_REACHED, and commands from the configured ground stations (RTL, mode, set current, parameter
 sets, a new mission from an external GCS on the live link; the vehicle refuses strangers) are applied between
 frames on the loop thread. Mode changes are requests to the flight model's commander, which decides.
@@ -22,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 
 from cosim.geo import PointConverter
+from cosim.mavlink.affinity import SharedCore
 from cosim.mavlink.gcs import GroundStation
 from cosim.mavlink.tlog import TlogRecorder, past_epoch_s
 from cosim.mavlink.vehicle import Telemetry, UdpVehicleLink, Vehicle, free_udp_port
@@ -198,7 +200,9 @@ class MavlinkMissionLayer:
                  airspeed_mps: float | None = None, area_half_size_m: float | None = None,
                  home_alt_amsl_m: float = 0.0, start_time=None, live: list[str] | str | None = None,
                  takeoff: bool | None = None, connect_timeout_s: float = 10.0, drop=None,
-                 mavlink_key: bytes | None = None):
+                 mavlink_key: bytes | None = None, share_core: bool | None = None):
+        """`share_core`: hold the simulation thread and the layer's threads on one core during each lockstep
+        transfer (`cosim.mavlink.affinity`; None: `affinity.SHARE_CORE`, on)."""
         self.model = model
         self.geo = frame
         self.home = (float(home[0]), float(home[1]))
@@ -222,6 +226,7 @@ class MavlinkMissionLayer:
                                record=self.tlog.record, drop=drop,
                                params=ap.params if ap is not None else None, mode_owner=ap is not None)
         self.vehicle.home = (float(lat), float(lon), home_alt_amsl_m)
+        self.core = SharedCore(share_core)  # before the layer's threads start: it finds them as the new ones
         port = free_udp_port()
         live = [live] if isinstance(live, str) else list(live or [])
         # the streams go to the live links only (the tlog records them all the same): see vehicle.TELEMETRY
@@ -233,6 +238,7 @@ class MavlinkMissionLayer:
         except Exception:
             self.link.close()
             raise
+        self.core.adopt_new_threads()
         self._nav: NavMission | None = None
         self._nav_upload = -1
         self._wp_index = 0
@@ -268,19 +274,20 @@ class MavlinkMissionLayer:
         starts the mission."""
         t0 = time.perf_counter()
         self._drain()
-        if not self._started:
-            if fence:
-                self.log.fence = list(fence)
-            elif self.area_half_size_m:
-                self.log.fence = fence_items(self.geo, self.area_half_size_m, self.home)
-            if self.log.fence:
-                self.log.transfers.append(self.gcs.upload(self.log.fence, FENCE))
-            self.log.rally = list(rally) if rally else rally_items(self.geo, self.home, self.altitude_m)
-            self.log.transfers.append(self.gcs.upload(self.log.rally, RALLY))
-        self.log.transfers.append(self.gcs.upload(list(items), MISSION))
-        if not self._started:
-            self.gcs.start()
-            self._started = True
+        with self.core.transfer():
+            if not self._started:
+                if fence:
+                    self.log.fence = list(fence)
+                elif self.area_half_size_m:
+                    self.log.fence = fence_items(self.geo, self.area_half_size_m, self.home)
+                if self.log.fence:
+                    self.log.transfers.append(self.gcs.upload(self.log.fence, FENCE))
+                self.log.rally = list(rally) if rally else rally_items(self.geo, self.home, self.altitude_m)
+                self.log.transfers.append(self.gcs.upload(self.log.rally, RALLY))
+            self.log.transfers.append(self.gcs.upload(list(items), MISSION))
+            if not self._started:
+                self.gcs.start()
+                self._started = True
         self.transfer_wall_s += time.perf_counter() - t0
         self._drain()
 
