@@ -112,9 +112,24 @@ TARGETS = {"full loop": 0.5, "full loop + MAVLink": 0.55}
 bare = bare_cpu = 0.0
 alone = alone_cpu = beside = unshared = float("inf")
 best: dict[str, tuple] = {}
-for _ in range(ROUNDS):
+
+
+def unshared_mavlink_s() -> float:
+    """Wall s of the MAVLink path with the transfers' core sharing (cosim.mavlink.affinity) off."""
+    affinity.SHARE_CORE = False
+    try:
+        t0 = time.perf_counter()
+        loop.run(sc, instance=inst, drift_result=cloud, mavlink=True)
+        return time.perf_counter() - t0
+    finally:
+        affinity.SHARE_CORE = True
+
+
+for r in range(ROUNDS):
     b, bc = bare_steps_per_s()
     bare, bare_cpu = max(bare, b), max(bare_cpu, bc)
+    if r % 2:  # the off run on either side of the on run, by round
+        unshared = min(unshared, unshared_mavlink_s())
     for label, mavlink in (("full loop", False), ("full loop + MAVLink", True)):
         t0, c0, s0 = time.perf_counter(), cpu_s(), time.thread_time()
         res = loop.run(sc, instance=inst, drift_result=cloud, mavlink=mavlink)
@@ -124,14 +139,9 @@ for _ in range(ROUNDS):
         best[label] = best[label][:2] + (min(cpu, best[label][2]), best[label][3])
     w, c = flight_alone_s(sc, inst, best["full loop"][0].sim_time_s)
     alone, alone_cpu = min(alone, w), min(alone_cpu, c)
+    if not r % 2:
+        unshared = min(unshared, unshared_mavlink_s())
     beside = min(beside, loop_beside_idle_link_s(sc, inst, cloud))
-    affinity.SHARE_CORE = False  # the MAVLink path as it was before the transfers shared a core
-    try:
-        t0 = time.perf_counter()
-        loop.run(sc, instance=inst, drift_result=cloud, mavlink=True)
-        unshared = min(unshared, time.perf_counter() - t0)
-    finally:
-        affinity.SHARE_CORE = True
 results = [(label, res, wall, cpu) for label, (res, wall, cpu, _) in best.items()]
 
 print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time), best of "
@@ -146,7 +156,8 @@ for label, res, wall, cpu in results:
           f"search takes {7200.0 / (res.sim_time_s / wall):.1f} s wall (target >= 300 x real time)")
 (sim_loop, _), (sim_mav, others) = best["full loop"][3], best["full loop + MAVLink"][3]
 print(f"context, where the MAVLink path's extra time goes (best rounds): the simulation thread's own CPU "
-      f"{sim_mav:.2f} s against {sim_loop:.2f} s in the loop, every other thread (vehicle link, MAVSDK) "
+      f"{sim_mav:.2f} s against {sim_loop:.2f} s in the loop, every other thread of the process (the vehicle "
+      f"link's, MAVSDK's, numpy's) "
       f"{others:.2f} s; the lockstep transfers "
       f"{sum(t.wall_s for t in best['full loop + MAVLink'][0].mission_log.transfers):.2f} s of wall")
 print(f"context, the MAVLink path without holding each transfer on one core (cosim.mavlink.affinity off): "

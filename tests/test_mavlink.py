@@ -577,10 +577,11 @@ def test_a_transfer_holds_the_simulation_thread_and_the_layers_threads_on_one_co
         return PointMassFlight(frame=FRAME, start_time=T0, forcing=calm, airspeed_mps=18.0, altitude_m=100.0,
                                endurance_s=3600.0)
 
+    before = affinity.native_thread_ids()
     layer = MavlinkMissionLayer(model(), FRAME, (0.0, 0.0), area_half_size_m=3000.0, start_time=T0)
     try:
         helpers = set(layer.core.helpers)
-        assert layer.link._thread.native_id in helpers and main not in helpers
+        assert layer.link._thread.native_id in helpers and helpers.isdisjoint(before)
         assert len(helpers) >= 2  # the vehicle link's thread and MAVSDK's
         seen = []
         commit = layer.vehicle.on_commit
@@ -622,6 +623,52 @@ def test_a_transfer_holds_the_simulation_thread_and_the_layers_threads_on_one_co
         assert os.sched_getaffinity(0) == mask
     finally:
         off.close()
+    assert not layer.core.helpers  # closed: its thread ids are never pinned again (the kernel reuses them)
+
+
+def test_shared_core_gives_every_thread_its_own_affinity_back_even_when_interrupted_while_pinning(monkeypatch):
+    import threading
+
+    from cosim.mavlink import affinity
+
+    if not affinity.supported() or len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs Linux thread affinity (sched_setaffinity, /proc, sched_getcpu) and two allowed cores")
+    mask = os.sched_getaffinity(0)
+    core = affinity.SharedCore(True)
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait)
+    helper.start()
+    try:
+        own = {min(mask)}  # a helper whose affinity differs from the caller's gets its own back, not the caller's
+        os.sched_setaffinity(helper.native_id, own)
+        core.adopt_new_threads()
+        assert set(core.helpers) == {helper.native_id}
+        with core.transfer():
+            cpu = os.sched_getaffinity(0)
+            assert len(cpu) == 1 and os.sched_getaffinity(helper.native_id) == cpu
+        assert os.sched_getaffinity(0) == mask and os.sched_getaffinity(helper.native_id) == own
+        real = os.sched_setaffinity
+        calls = []
+
+        def interrupted(tid, cpus):  # Ctrl-C lands right after the caller was pinned, before the block runs
+            real(tid, cpus)
+            calls.append(tid)
+            if tid == 0 and len(calls) == 2:
+                raise KeyboardInterrupt
+
+        monkeypatch.setattr(os, "sched_setaffinity", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            with core.transfer():
+                pass
+        monkeypatch.setattr(os, "sched_setaffinity", real)
+        assert os.sched_getaffinity(0) == mask and os.sched_getaffinity(helper.native_id) == own
+        core.release()
+        with core.transfer():  # no threads left to share with: nothing is pinned
+            assert os.sched_getaffinity(0) == mask
+    finally:
+        stop.set()
+        helper.join()
+        os.sched_setaffinity(0, mask)
 
 
 def test_stream_packer_writes_pymavlink_bytes_for_every_stream():

@@ -11,12 +11,13 @@ every one of 16 interleaved pairs, the loop without MAVLink 4.23-4.36 s (2026-12
 
 `SharedCore` does that and nothing more: it knows the threads the layer started (the process's new threads
 while the layer was being built: MAVSDK's and the vehicle link's), and for the length of a transfer holds
-them and the calling thread on the calling thread's current core. On leaving, all of them get the calling
-thread's own affinity back, so nothing outside a transfer is restricted (kept on its core between transfers,
+them and the calling thread on the calling thread's current core. On leaving, each of them gets its own
+affinity back, so nothing outside a transfer is restricted (kept on its core between transfers,
 the layer's threads made the simulation thread change core 11-25 times a flight instead of 0-5, for no
 gain). Where the platform cannot do it (not Linux, a single allowed core) it does nothing. A thread another
 part of the program starts while the layer is being built would be taken for the layer's: its affinity too
-is set for each transfer and given back after.
+is set for each transfer and given back after. The layer's `close` releases the threads, so an id the kernel
+hands out again is never pinned.
 """
 
 from __future__ import annotations
@@ -33,9 +34,9 @@ _TASKS = "/proc/self/task"
 
 
 def _getcpu_fn():
-    try:
-        fn = ctypes.CDLL(None, use_errno=True).sched_getcpu
-    except (OSError, AttributeError):
+    try:  # glibc and musl have it; macOS's C library does not, and Windows has no CDLL(None)
+        fn = ctypes.CDLL(None).sched_getcpu
+    except Exception:  # noqa: BLE001 - without it the layer simply does not share a core
         return None
     fn.restype = ctypes.c_int
     fn.argtypes = []
@@ -70,19 +71,30 @@ class SharedCore:
         """Build it before the layer starts its threads, and call `adopt_new_threads` once they run."""
         self.enabled = (SHARE_CORE if enabled is None else enabled) and supported()
         self._before = native_thread_ids() if self.enabled else set()
-        self.helpers: set[int] = set()
+        self.helpers: dict[int, set[int]] = {}  # the layer's threads, each with its own affinity
         self.cpu: int | None = None  # the core of the last transfer
 
     def adopt_new_threads(self) -> None:
         """The threads that appeared since construction (MAVSDK's, the vehicle link's) are the layer's."""
-        if self.enabled:
-            self.helpers = native_thread_ids() - self._before - {threading.get_native_id()}
+        if not self.enabled:
+            return
+        for tid in native_thread_ids() - self._before - {threading.get_native_id()}:
+            try:
+                self.helpers[tid] = os.sched_getaffinity(tid)
+            except OSError:  # it ended already
+                pass
+
+    def release(self) -> None:
+        """The layer's threads are ending (its close): a thread id the kernel gives out again later, perhaps
+        to another process, must never be pinned."""
+        self.helpers.clear()
 
     @contextmanager
     def transfer(self):
         """Hold the calling (simulation) thread and the layer's threads on the calling thread's core for the
-        block. On leaving it, whatever happened inside, all of them get the calling thread's own affinity back."""
-        if not self.enabled:
+        block; on leaving it the calling thread gets its own affinity back, and each of the layer's threads its
+        own."""
+        if not self.enabled or not self.helpers:
             yield
             return
         mask = os.sched_getaffinity(0)
@@ -90,18 +102,25 @@ class SharedCore:
         if cpu is None or cpu not in mask or len(mask) < 2:
             yield
             return
-        self.cpu = cpu
-        self._set_helpers({cpu})
-        os.sched_setaffinity(0, {cpu})
-        try:
+        alive = native_thread_ids()
+        for tid in [t for t in self.helpers if t not in alive]:
+            del self.helpers[tid]  # ended: its id may come back as another thread's
+        held = {tid: own for tid, own in self.helpers.items()}
+        try:  # everything that pins is inside: an interrupt between two calls still restores
+            self.cpu = cpu
+            for tid in held:
+                self._set(tid, {cpu})
+            os.sched_setaffinity(0, {cpu})
             yield
         finally:
-            os.sched_setaffinity(0, mask)
-            self._set_helpers(mask)
-
-    def _set_helpers(self, cpus) -> None:
-        for tid in list(self.helpers):
             try:
-                os.sched_setaffinity(tid, cpus)
-            except OSError:  # the thread ended
-                self.helpers.discard(tid)
+                os.sched_setaffinity(0, mask)
+            finally:
+                for tid, own in held.items():
+                    self._set(tid, own)
+
+    def _set(self, tid: int, cpus) -> None:
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:  # the thread ended
+            self.helpers.pop(tid, None)

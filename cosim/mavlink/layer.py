@@ -274,17 +274,19 @@ class MavlinkMissionLayer:
         starts the mission."""
         t0 = time.perf_counter()
         self._drain()
-        with self.core.transfer():
+        if not self._started:
+            if fence:
+                self.log.fence = list(fence)
+            elif self.area_half_size_m:
+                self.log.fence = fence_items(self.geo, self.area_half_size_m, self.home)
+            self.log.rally = list(rally) if rally else rally_items(self.geo, self.home, self.altitude_m)
+        items = list(items)
+        with self.core.transfer():  # the MAVSDK calls only
             if not self._started:
-                if fence:
-                    self.log.fence = list(fence)
-                elif self.area_half_size_m:
-                    self.log.fence = fence_items(self.geo, self.area_half_size_m, self.home)
                 if self.log.fence:
                     self.log.transfers.append(self.gcs.upload(self.log.fence, FENCE))
-                self.log.rally = list(rally) if rally else rally_items(self.geo, self.home, self.altitude_m)
                 self.log.transfers.append(self.gcs.upload(self.log.rally, RALLY))
-            self.log.transfers.append(self.gcs.upload(list(items), MISSION))
+            self.log.transfers.append(self.gcs.upload(items, MISSION))
             if not self._started:
                 self.gcs.start()
                 self._started = True
@@ -430,6 +432,7 @@ class MavlinkMissionLayer:
             return
         self._closed = True
         self._end_check()
+        self.core.release()
         try:
             self.gcs.close()
         finally:
