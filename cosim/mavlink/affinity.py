@@ -12,9 +12,9 @@ every one of 16 interleaved pairs, the loop without MAVLink 4.23-4.36 s (2026-12
 `SharedCore` does that and nothing more: it knows the threads the layer started (the process's new threads
 while the layer was being built: MAVSDK's and the vehicle link's), and for the length of a transfer holds
 them and the calling thread on the calling thread's current core. On leaving, each of them gets its own
-affinity back, so nothing outside a transfer is restricted (kept on its core between transfers,
-the layer's threads made the simulation thread change core 11-25 times a flight instead of 0-5, for no
-gain). Where the platform cannot do it (not Linux, a single allowed core) it does nothing. A thread another
+affinity back, so nothing outside a transfer is restricted (with the layer's threads left on the
+simulation thread's core between transfers, it changed core 11-25 times a flight instead of 0-5, and the
+flight was no faster). Where the platform cannot do it (not Linux, a single allowed core) it does nothing. A thread another
 part of the program starts while the layer is being built would be taken for the layer's: its affinity too
 is set for each transfer and given back after. The layer's `close` releases the threads, so an id the kernel
 hands out again is never pinned.
