@@ -14,10 +14,10 @@ disturbed one). The same ratios by CPU time (every thread of the process, MAVSDK
 JSBSim's CPU time) follow: on a loaded machine they move less than the wall-clock ones. For context it
 also flies the scenario's flight model alone (the same aircraft, estimator, turbulence and camera
 footprint, on a lawnmower, for as long as the loop flew) with no sensing, belief, planner or MAVLink: the
-ceiling any loop around that flight model can reach, and the loop without MAVLink beside an idle connected
-mission layer (what the link's threads cost the simulation thread when nothing is sent), and where the MAVLink
-path's extra time goes: the simulation thread's own CPU time against the loop's, the other threads', the transfers,
-and the MAVLink path with the transfers' core sharing (`cosim.mavlink.affinity`) off, against it on.
+ceiling any loop around that flight model can reach; the loop without MAVLink beside an idle connected
+mission layer (what the link's threads cost the simulation thread when nothing is sent); where the MAVLink
+path's extra time goes (the simulation thread's own CPU time against the loop's, the other threads', the
+transfers); and the MAVLink path with the transfers' core sharing (`cosim.mavlink.affinity`) off.
 
     python benchmarks/bench_cosim.py
 """
@@ -111,7 +111,8 @@ ROUNDS = 2
 TARGETS = {"full loop": 0.5, "full loop + MAVLink": 0.55}
 bare = bare_cpu = 0.0
 alone = alone_cpu = beside = unshared = float("inf")
-best: dict[str, tuple] = {}
+best: dict[str, tuple] = {}  # label -> (result, wall s, (simulation thread CPU s, other threads' CPU s)), fastest round
+least_cpu: dict[str, float] = {}  # label -> the least process CPU s of any round
 
 
 def unshared_mavlink_s() -> float:
@@ -135,14 +136,14 @@ for r in range(ROUNDS):
         res = loop.run(sc, instance=inst, drift_result=cloud, mavlink=mavlink)
         wall, cpu, sim_cpu = time.perf_counter() - t0, cpu_s() - c0, time.thread_time() - s0
         if label not in best or wall < best[label][1]:
-            best[label] = (res, wall, best.get(label, (None, None, cpu))[2], (sim_cpu, cpu - sim_cpu))
-        best[label] = best[label][:2] + (min(cpu, best[label][2]), best[label][3])
+            best[label] = (res, wall, (sim_cpu, cpu - sim_cpu))
+        least_cpu[label] = min(cpu, least_cpu.get(label, cpu))
     w, c = flight_alone_s(sc, inst, best["full loop"][0].sim_time_s)
     alone, alone_cpu = min(alone, w), min(alone_cpu, c)
     if not r % 2:
         unshared = min(unshared, unshared_mavlink_s())
     beside = min(beside, loop_beside_idle_link_s(sc, inst, cloud))
-results = [(label, res, wall, cpu) for label, (res, wall, cpu, _) in best.items()]
+results = [(label, res, wall, least_cpu[label]) for label, (res, wall, _) in best.items()]
 
 print(f"bare JSBSim sar_uav:  {bare:9.0f} steps/s ({bare / PHYSICS_HZ:6.0f} x real time), best of "
       f"{ROUNDS * BARE_REPEATS} minutes simulated; loops: best of {ROUNDS} rounds")
@@ -154,12 +155,11 @@ for label, res, wall, cpu in results:
     print(f"  ratio to bare:       {full / bare:9.2f}  (target >= {TARGETS[label]}); by CPU time "
           f"{res.sim_time_s * PHYSICS_HZ / cpu / bare_cpu:.2f} (bare {bare_cpu:.0f} steps per CPU s); a 2 h "
           f"search takes {7200.0 / (res.sim_time_s / wall):.1f} s wall (target >= 300 x real time)")
-(sim_loop, _), (sim_mav, others) = best["full loop"][3], best["full loop + MAVLink"][3]
+(sim_loop, _), (sim_mav, others) = best["full loop"][2], best["full loop + MAVLink"][2]
+transfers_s = sum(t.wall_s for t in best["full loop + MAVLink"][0].mission_log.transfers)
 print(f"context, where the MAVLink path's extra time goes (best rounds): the simulation thread's own CPU "
       f"{sim_mav:.2f} s against {sim_loop:.2f} s in the loop, every other thread of the process (the vehicle "
-      f"link's, MAVSDK's, numpy's) "
-      f"{others:.2f} s; the lockstep transfers "
-      f"{sum(t.wall_s for t in best['full loop + MAVLink'][0].mission_log.transfers):.2f} s of wall")
+      f"link's, MAVSDK's, numpy's) {others:.2f} s; the lockstep transfers {transfers_s:.2f} s of wall")
 print(f"context, the MAVLink path without holding each transfer on one core (cosim.mavlink.affinity off): "
       f"{unshared:.2f} s against {best['full loop + MAVLink'][1]:.2f} s with it, ratio "
       f"{best['full loop + MAVLink'][1] / unshared:.2f} of the time")

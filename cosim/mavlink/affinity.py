@@ -14,10 +14,10 @@ while the layer was being built: MAVSDK's and the vehicle link's), and for the l
 them and the calling thread on the calling thread's current core. On leaving, each of them gets its own
 affinity back, so nothing outside a transfer is restricted (with the layer's threads left on the
 simulation thread's core between transfers, it changed core 11-25 times a flight instead of 0-5, and the
-flight was no faster). Where the platform cannot do it (not Linux, a single allowed core) it does nothing. A thread another
-part of the program starts while the layer is being built would be taken for the layer's: its affinity too
-is set for each transfer and given back after. The layer's `close` releases the threads, so an id the kernel
-hands out again is never pinned.
+flight was no faster). Where the platform cannot do it (not Linux, a single allowed core) it does nothing.
+A thread another part of the program starts while the layer is being built would be taken for the layer's:
+its affinity too is set for each transfer and given back after. The layer's `close` releases the threads,
+so an id the kernel hands out again is never pinned.
 """
 
 from __future__ import annotations
@@ -72,7 +72,6 @@ class SharedCore:
         self.enabled = (SHARE_CORE if enabled is None else enabled) and supported()
         self._before = native_thread_ids() if self.enabled else set()
         self.helpers: dict[int, set[int]] = {}  # the layer's threads, each with its own affinity
-        self.cpu: int | None = None  # the core of the last transfer
 
     def adopt_new_threads(self) -> None:
         """The threads that appeared since construction (MAVSDK's, the vehicle link's) are the layer's."""
@@ -105,9 +104,8 @@ class SharedCore:
         alive = native_thread_ids()
         for tid in [t for t in self.helpers if t not in alive]:
             del self.helpers[tid]  # ended: its id may come back as another thread's
-        held = {tid: own for tid, own in self.helpers.items()}
+        held = dict(self.helpers)
         try:  # everything that pins is inside: an interrupt between two calls still restores
-            self.cpu = cpu
             for tid in held:
                 self._set(tid, {cpu})
             os.sched_setaffinity(0, {cpu})
