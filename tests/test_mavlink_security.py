@@ -291,6 +291,52 @@ def test_the_tlog_is_streamed_with_a_bounded_buffer():
     assert len(capped) == 10 and capped.dropped == 5
 
 
+def test_streams_packed_when_the_tlog_goes_out_give_the_same_file_byte_for_byte():
+    """With no live link the telemetry streams are stamped and numbered at once and packed when the buffer
+    goes out (`record_later`): the tlog equals the one packed frame by frame, through buffer flushes, with the
+    other frames (item reached, mode, MISSION_CURRENT) interleaved, and the buffer stays bounded."""
+    from cosim.mavlink.vehicle import Telemetry
+
+    def fly(later: bool, buffer_bytes: int):
+        rec = TlogRecorder(T0.timestamp(), buffer_bytes=buffer_bytes)
+        v = Vehicle(record=rec.record, record_later=rec.record_later if later else None)
+        v.streams_to_peers = not later
+        v.lists[MISSION] = _items(6)
+        peak = 0
+        for k in range(1500):
+            rec.t_s = 0.5 * k
+            if k % 2 == 0:
+                tel = Telemetry(rec.t_s, 53.72 + 1e-5 * k, 7.19 - 2e-5 * k, 100.0 + k % 7, 99.0, 1.5, -17.9, 0.1,
+                                0.3 * math.sin(k), 0.02, 0.01 * k, 18.0, 17.5 + k % 3, 42, 100 - k // 20, 22.2,
+                                0.05 * k)
+                v.send_telemetry(tel, slow=k % 10 == 0)
+            if k % 37 == 5:
+                v.item_reached(k % 6)
+                v.set_current((k + 1) % 6)
+            if k % 211 == 0:
+                v.set_mode("RTL" if k % 2 else "AUTO")
+            peak = max(peak, rec.buffered_bytes)
+        return rec, v, peak
+
+    eager, v_eager, _ = fly(False, 4096)
+    for buffer_bytes in (4096, 1 << 20):  # flushed to the file many times, and never
+        later, v_later, peak = fly(True, buffer_bytes)
+        assert later.data() == eager.data() and len(later) == len(eager) > 2500
+        assert later.data() == eager.data()  # read twice: packed once, the same again
+        assert v_later.mav.seq == v_eager.mav.seq and v_later.stats["tx"] == v_eager.stats["tx"]
+        assert peak <= buffer_bytes + 7 * (8 + 12 + 255)
+    assert v_later.telemetry == v_eager.telemetry
+    # the cap counts frames recorded for later at their longest: it is never exceeded, and a record that
+    # would not fit is dropped whole
+    capped = TlogRecorder(0.0, max_bytes=1000)
+    sizes = [12 + M.MAVLink_attitude_message.unpacker.size] * 3
+    for _ in range(10):
+        capped.record_later(1, sizes, lambda: [b"\xfd" + b"\x00" * 20] * 3)
+    reserved = 3 * (8 + sizes[0])
+    assert len(capped) == 3 * (1000 // reserved) and capped.dropped == 30 - len(capped)
+    assert len(capped.data()) == len(capped) * 29
+
+
 def test_the_layer_logs_our_uploads_only_and_a_ground_station_clear_circles(tmp_path):
     import socket
 

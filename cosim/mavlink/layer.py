@@ -223,7 +223,7 @@ class MavlinkMissionLayer:
                                signing_key=mavlink_key,
                                on_command=lambda name, arg: self._events.put(("command", name, arg)),
                                on_param=lambda name, value: self._events.put(("param", name, value)),
-                               record=self.tlog.record, drop=drop,
+                               record=self.tlog.record, record_later=self.tlog.record_later, drop=drop,
                                params=ap.params if ap is not None else None, mode_owner=ap is not None)
         self.vehicle.home = (float(lat), float(lon), home_alt_amsl_m)
         self.core = SharedCore(share_core)  # before the layer's threads start: it finds them as the new ones
@@ -307,6 +307,8 @@ class MavlinkMissionLayer:
         return self._last_frame.t_s if self._last_frame is not None else 0.0
 
     def _drain(self) -> None:
+        if self._events.empty():
+            return  # the common case, every frame: no exception raised and caught
         while True:
             try:
                 ev = self._events.get_nowait()

@@ -7,6 +7,12 @@ frames exchanged while simulated time stands still (a mission transfer) keep the
 
 The recorder streams: frames gather in a small memory buffer that goes to an unnamed temporary file when
 full, so hours of telemetry (or a flood of frames from a stranger) never pile up in memory.
+
+Frames that only the tlog takes (the vehicle's telemetry streams when no live link is connected) can be
+recorded before they are packed (`record_later`): their stamps and sequence numbers are taken at once, their
+bytes are made when the buffer goes to the file or is read, a few thousand in one go. The file is the same
+byte for byte; a flight no one writes a tlog for (a campaign's) packs them once per buffer, warm, instead of
+one frame at a time between physics steps.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from __future__ import annotations
 import struct
 import tempfile
 import threading
+from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -36,6 +43,16 @@ def past_epoch_s(start_time: datetime | None) -> float:
 BUFFER_BYTES = 256 * 1024
 # And the file stops growing here (the count of frames left out is kept in `dropped`).
 MAX_BYTES = 2 << 30
+_STAMP = struct.Struct(">Q")
+
+
+class _Later:
+    """Frames stamped now, packed when the buffer goes out: `make()` returns them in order."""
+
+    __slots__ = ("make", "reserved", "stamps")
+
+    def __init__(self, stamps: list[int], make: Callable[[], list[bytes]], reserved: int):
+        self.stamps, self.make, self.reserved = stamps, make, reserved
 
 
 class TlogRecorder:
@@ -63,16 +80,54 @@ class TlogRecorder:
             us = (self.epoch_us + int(self.t_s * 1e6)) & ~3
             us = max(us, (self._last & ~3) + 4) | (direction & 3)
             self._last = us
-            self._buffer.append(struct.pack(">Q", us) + frame)
+            self._buffer.append(_STAMP.pack(us) + frame)
             self._buffered += rec_len
             self._bytes += rec_len
             self._count += 1
             if self._buffered >= self.buffer_bytes:
                 self._flush()
 
+    def record_later(self, direction: int, max_frame_bytes: Sequence[int], make: Callable[[], list[bytes]]) -> None:
+        """Record len(max_frame_bytes) frames stamped now (as `record` would stamp them one after the other)
+        whose bytes `make()` returns when the buffer goes out, each at most its `max_frame_bytes` long. Until
+        then they count at their longest against the buffer and the cap, so neither is ever exceeded."""
+        with self._lock:
+            n = len(max_frame_bytes)
+            reserved = 8 * n + sum(max_frame_bytes)
+            if self._bytes + reserved > self.max_bytes:
+                self.dropped += n
+                return
+            us0 = (self.epoch_us + int(self.t_s * 1e6)) & ~3
+            last, stamps = self._last, []
+            for _ in range(n):
+                last = max(us0, (last & ~3) + 4) | (direction & 3)
+                stamps.append(last)
+            self._last = last
+            self._buffer.append(_Later(stamps, make, reserved))
+            self._buffered += reserved
+            self._bytes += reserved
+            self._count += n
+            if self._buffered >= self.buffer_bytes:
+                self._flush()
+
+    def _pack_later(self) -> None:
+        """Make the bytes of the buffer's frames recorded for later, in place."""
+        for i, rec in enumerate(self._buffer):
+            if isinstance(rec, _Later):
+                frames = rec.make()
+                if len(frames) != len(rec.stamps):
+                    raise ValueError(f"record_later: {len(rec.stamps)} frames stamped, {len(frames)} made")
+                out = b"".join(_STAMP.pack(us) + frame for us, frame in zip(rec.stamps, frames))
+                if len(out) > rec.reserved:
+                    raise ValueError(f"record_later: frames of {len(out)} bytes, at most {rec.reserved} reserved")
+                self._buffered += len(out) - rec.reserved
+                self._bytes += len(out) - rec.reserved
+                self._buffer[i] = out
+
     def _flush(self) -> None:
         if not self._buffer:
             return
+        self._pack_later()
         if self._file is None:
             self._file = tempfile.TemporaryFile(prefix="cosim-tlog-")
         self._file.seek(0, 2)
@@ -82,13 +137,15 @@ class TlogRecorder:
 
     @property
     def buffered_bytes(self) -> int:
-        """Bytes held in memory now (at most `buffer_bytes` plus one frame)."""
+        """Bytes held in memory now (at most `buffer_bytes` plus one record; frames recorded for later at
+        their longest)."""
         return self._buffered
 
     def __len__(self) -> int:
         return self._count
 
     def _chunks(self):
+        self._pack_later()
         if self._file is not None:
             self._file.flush()
             self._file.seek(0)

@@ -30,7 +30,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, replace
-from typing import Callable
+from typing import Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -115,9 +115,9 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
 
 
-@dataclass
-class Telemetry:
-    """The aircraft's state as the vehicle reports it (lat/lon here because this is an edge)."""
+class Telemetry(NamedTuple):
+    """The aircraft's state as the vehicle reports it (lat/lon here because this is an edge). Immutable: the
+    tlog may pack a frame's streams after the frame (`Vehicle.send_telemetry`)."""
 
     t_s: float = 0.0
     lat_deg: float = 0.0
@@ -152,6 +152,44 @@ def _finite(*vals) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
+_STREAMS_FAST = (M.MAVLink_global_position_int_message, M.MAVLink_attitude_message, M.MAVLink_vfr_hud_message)
+_STREAMS_SLOW = _STREAMS_FAST + (M.MAVLink_sys_status_message, M.MAVLink_battery_status_message,
+                                 M.MAVLink_home_position_message, M.MAVLink_mission_current_message)
+_SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_GPS
+            | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
+
+
+def _telemetry_messages(tel: Telemetry, slow: tuple | None) -> list[tuple]:
+    """The stream messages of one telemetry frame as (class, constructor arguments), in `_STREAMS_FAST`
+    order, then (`slow`: the home and MISSION_CURRENT fields of the moment) `_STREAMS_SLOW`'s."""
+    t_ms = int(tel.t_s * 1000) & 0xFFFFFFFF
+    hdg = int(round(math.degrees(tel.yaw_rad) % 360 * 100)) % 36000
+    out = [
+        (M.MAVLink_global_position_int_message,
+         (t_ms, int(round(tel.lat_deg * 1e7)), int(round(tel.lon_deg * 1e7)), int(round(tel.alt_amsl_m * 1000)),
+          int(round(tel.rel_alt_m * 1000)), _i16(tel.vel_n_mps * 100), _i16(tel.vel_e_mps * 100),
+          _i16(tel.vel_d_mps * 100), hdg)),
+        (M.MAVLink_attitude_message, (t_ms, tel.roll_rad, tel.pitch_rad, _wrap_pi(tel.yaw_rad), 0.0, 0.0, 0.0)),
+        (M.MAVLink_vfr_hud_message, (tel.airspeed_mps, tel.groundspeed_mps, hdg // 100,
+                                     max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps)),
+    ]
+    if slow is not None:
+        home, mission_current = slow
+        volts = int(tel.voltage_v * 1000) & 0xFFFF
+        out += [
+            (M.MAVLink_sys_status_message, (_SENSORS, _SENSORS, _SENSORS, 0, volts, -1, tel.battery_pct, 0, 0, 0,
+                                            0, 0, 0)),
+            (M.MAVLink_battery_status_message, (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
+                                                [volts] + [65535] * 9, -1, -1,
+                                                int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct)),
+            (M.MAVLink_home_position_message, home),
+            # the periodic MISSION_CURRENT is a stream too (a change of the current item goes to every peer at
+            # once, from set_current); the mission layer's own GCS needs neither
+            (M.MAVLink_mission_current_message, mission_current),
+        ]
+    return out
+
+
 # The address the telemetry streams go to: every peer unless the link routes them (UdpVehicleLink's
 # `telemetry_to`). The mission layer's own MAVSDK ground station subscribes to none of them, so sending them
 # there only costs CPU on both sides; an external ground station gets them all.
@@ -161,7 +199,7 @@ TELEMETRY = "telemetry"
 class Vehicle:
     def __init__(self, send: Callable[[bytes, object], None] | None = None, *, sysid: int = 1, compid: int = 1,
                  clock: Callable[[], float] = time.monotonic, on_commit=None, on_command=None, on_param=None,
-                 record: Callable[[int, bytes], None] | None = None, drop: Callable[[str, object], bool] | None = None,
+                 record: Callable[[int, bytes], None] | None = None, record_later=None, drop: Callable[[str, object], bool] | None = None,
                  params: ParamTable | dict | None = None, item_timeout_s: float = ITEM_TIMEOUT_S,
                  retries: int = RETRIES, mode_owner: bool = False, gcs_sysids=GCS_SYSIDS,
                  internal_sysid: int | None = INTERNAL_SYSID, signing_key: bytes | None = None):
@@ -189,6 +227,12 @@ class Vehicle:
         # vehicle answers the new value at once). Default: applied here (a table with nothing behind it).
         self.on_param = on_param or (lambda name, value: self.apply_param(name, value))
         self.record = record  # record(direction 0 in / 1 out, frame bytes)
+        # record_later(direction, longest frame sizes, make frames): record frames packed later (the tlog's)
+        self.record_later = record_later
+        # whether a peer takes the telemetry streams (UdpVehicleLink: a live link); if not, they go only to
+        # `record`, or to `record_later` when given
+        self.streams_to_peers = True
+        self._sizes: dict[tuple, list[int]] = {}
         self.drop = drop  # drop(direction "in"/"out", msg) -> True to lose the message (tests, link models)
         self.item_timeout_s, self.retries = item_timeout_s, retries
         self.lock = threading.RLock()
@@ -381,32 +425,31 @@ class Vehicle:
 
     def send_telemetry(self, tel: Telemetry, slow: bool = True) -> None:
         """Stream the aircraft's state: position, attitude and HUD always; status, battery, home and
-        MISSION_CURRENT when `slow` (the caller decides the rates, on simulated time)."""
+        MISSION_CURRENT when `slow` (the caller decides the rates, on simulated time). When no peer takes the
+        streams (`streams_to_peers` False: no live link) and the tlog can pack them later
+        (`record_later`), they are numbered and stamped now and packed when the tlog writes them out."""
         with self.lock:
             self.telemetry = tel
-            t_ms = int(tel.t_s * 1000) & 0xFFFFFFFF
-            hdg = int(round(math.degrees(tel.yaw_rad) % 360 * 100)) % 36000
-            self._stream(M.MAVLink_global_position_int_message, TELEMETRY,
-                t_ms, int(round(tel.lat_deg * 1e7)), int(round(tel.lon_deg * 1e7)), int(round(tel.alt_amsl_m * 1000)),
-                int(round(tel.rel_alt_m * 1000)), _i16(tel.vel_n_mps * 100), _i16(tel.vel_e_mps * 100),
-                _i16(tel.vel_d_mps * 100), hdg)
-            self._stream(M.MAVLink_attitude_message, TELEMETRY, t_ms, tel.roll_rad, tel.pitch_rad,
-                         _wrap_pi(tel.yaw_rad), 0.0, 0.0, 0.0)
-            self._stream(M.MAVLink_vfr_hud_message, TELEMETRY, tel.airspeed_mps, tel.groundspeed_mps, hdg // 100,
-                         max(0, min(100, tel.throttle_pct)), tel.alt_amsl_m, -tel.vel_d_mps)
-            if slow:
-                sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                           | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
-                self._stream(M.MAVLink_sys_status_message, TELEMETRY, sensors, sensors, sensors, 0,
-                             int(tel.voltage_v * 1000) & 0xFFFF, -1, tel.battery_pct, 0, 0, 0, 0, 0, 0)
-                self._stream(M.MAVLink_battery_status_message, TELEMETRY,
-                             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
-                             [int(tel.voltage_v * 1000) & 0xFFFF] + [65535] * 9, -1, -1,
-                             int(tel.energy_used_wh * 36) & 0x7FFFFFFF, tel.battery_pct)
-                self._stream(M.MAVLink_home_position_message, TELEMETRY, *self._home_fields())
-                # the periodic MISSION_CURRENT is a stream too (a change of the current item goes to every
-                # peer at once, from set_current); the mission layer's own GCS needs neither
-                self._stream(M.MAVLink_mission_current_message, TELEMETRY, *self._mission_current_fields())
+            now = (self._home_fields(), self._mission_current_fields()) if slow else None  # the state of now
+            if (self.streams_to_peers or self.record_later is None or self.drop is not None
+                    or self._signer is not None):
+                for cls, args in _telemetry_messages(tel, now):
+                    self._stream(cls, TELEMETRY, *args)
+                return
+            classes = _STREAMS_SLOW if slow else _STREAMS_FAST
+            seq0 = self.mav.seq
+            self.mav.seq = (seq0 + len(classes)) % 256
+            self.stats["tx"] += len(classes)
+            packer = self._packer
+            self.record_later(1, self._stream_sizes(classes), lambda: [
+                packer.pack_as((seq0 + i) % 256, cls, *args)
+                for i, (cls, args) in enumerate(_telemetry_messages(tel, now))])
+
+    def _stream_sizes(self, classes: tuple) -> list[int]:
+        sizes = self._sizes.get(classes)
+        if sizes is None:
+            sizes = self._sizes[classes] = [self._packer.max_frame_bytes(c) for c in classes]
+        return sizes
 
     def item_reached(self, seq: int) -> None:
         with self.lock:
@@ -420,6 +463,8 @@ class Vehicle:
                 self._send(self.mission_current_msg())
 
     def set_mode(self, mode: str) -> None:
+        if mode == self.mode:
+            return  # every frame asks; unchanged, there is nothing to say (a change is made under the lock)
         with self.lock:
             if mode != self.mode:
                 self.mode = mode
@@ -820,6 +865,7 @@ class UdpVehicleLink:
                                                  and addr[0] == internal_endpoint)
         self.poll_s = poll_s
         self.telemetry_to = set(range(len(endpoints)) if telemetry_to is None else telemetry_to)
+        vehicle.streams_to_peers = bool(self.telemetry_to)
         self._socks: list[socket.socket] = []
         self._peers: list[set] = []
         for url in endpoints:

@@ -6,7 +6,8 @@ pymavlink packs a message by building a message object, a header object and a CR
 (`cls.fieldnames`, extension fields optional and zero when left out) and writes the same bytes as
 `cls(*args).pack(mav)` from the class's own wire order, struct, CRC extra and message id: nothing about a
 message is restated here. The frame counts in the link's sequence (`mav.seq`), which it advances, as
-`MAVLink.send` does.
+`MAVLink.send` does; `pack_as(seq, cls, *args)` packs with a sequence number taken earlier and leaves the
+counter alone (the `.tlog`'s streams, packed when the recorder writes them out: `cosim.mavlink.tlog`).
 """
 
 from __future__ import annotations
@@ -55,9 +56,23 @@ class StreamPacker:
         self._plans: dict[type, _Plan] = {}
 
     def pack(self, cls, *args) -> bytes:
+        mav = self.mav
+        frame = self.pack_as(mav.seq, cls, *args)
+        mav.seq = (mav.seq + 1) % 256
+        return frame
+
+    def max_frame_bytes(self, cls) -> int:
+        """The longest frame `cls` packs into (unsigned): header, the untrimmed payload, CRC."""
+        return 12 + self._plan(cls).unpacker.size
+
+    def _plan(self, cls) -> _Plan:
         plan = self._plans.get(cls)
         if plan is None:
             plan = self._plans[cls] = _Plan(cls)
+        return plan
+
+    def pack_as(self, seq: int, cls, *args) -> bytes:
+        plan = self._plans.get(cls) or self._plan(cls)
         if len(args) > plan.n_args:
             raise TypeError(f"{cls.__name__} takes {plan.n_args} fields, got {len(args)}")
         n = len(args)
@@ -73,9 +88,8 @@ class StreamPacker:
         payload = plan.unpacker.pack(*values).rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros
         mav = self.mav
         mid = plan.msg_id
-        head = _HEADER.pack(STX_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF,
+        head = _HEADER.pack(STX_V2, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF,
                             mid >> 16)
-        mav.seq = (mav.seq + 1) % 256
         body = head[1:] + payload
         return head[:1] + body + _CRC.pack(_crc16(body + plan.crc_extra))
 
