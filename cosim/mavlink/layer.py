@@ -34,6 +34,8 @@ from cosim.mission import (FENCE, FRAME_GLOBAL_RELATIVE_ALT_INT, MISSION, NAV_LO
 # Rates on simulated time: a GCS watching at real time sees 1 Hz position, and the per-frame cost stays small
 TELEMETRY_FAST_PERIOD_S = 1.0  # position, attitude, HUD
 TELEMETRY_SLOW_PERIOD_S = 5.0  # status, battery, home, MISSION_CURRENT
+# the modes the vehicle reports for the model's (the commander's); every other is AUTO
+_VEHICLE_MODES = {"TAKEOFF": "TAKEOFF", "RTL": "RTL", "LOITER": "LOITER"}
 # A turn point this close to the last position item of the flown mission is left out: a replan just after a
 # waypoint (the corner it would cut is shorter than the track's own wander).
 TURN_POINT_MIN_M = 25.0
@@ -373,8 +375,7 @@ class MavlinkMissionLayer:
         return self._request("RTL", source, reason)
 
     def _mode_name(self) -> str:
-        mode = getattr(self.model, "mode", "AUTO")
-        return {"TAKEOFF": "TAKEOFF", "RTL": "RTL", "LOITER": "LOITER"}.get(mode, "AUTO")
+        return _VEHICLE_MODES.get(getattr(self.model, "mode", "AUTO"), "AUTO")
 
     # -- model -> vehicle ----------------------------------------------------------------------------------
     def on_frame(self, f) -> None:
@@ -396,7 +397,7 @@ class MavlinkMissionLayer:
             else:
                 items = self.log.uploads[self._nav_upload][1]
                 self.vehicle.set_current(min(seq + 1, len(items) - 1) if nav.ends_with_rtl else len(items))
-        self.vehicle.set_mode(self._mode_name())
+        self.vehicle.set_mode(_VEHICLE_MODES.get(f.mode, "AUTO"))  # the frame's is the model's mode now
         if f.t_s >= self._next_fast_s:
             self._next_fast_s = f.t_s + TELEMETRY_FAST_PERIOD_S
             self._send_telemetry(f)
