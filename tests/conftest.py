@@ -2,8 +2,16 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from cosim import scenario as _scenario
+
+# Property tests draw the same examples on every run and every machine (a failure is reproduced by running
+# the suite again, and a landing is never blocked by an example another run happened to draw), and keep no
+# example database in the checkout. `HYPOTHESIS_PROFILE=explore` draws fresh examples, for a hunt.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore", database=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 TAKEOFF = {"lat_deg": 53.722827, "lon_deg": 7.192965}
