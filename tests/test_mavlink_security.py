@@ -334,7 +334,28 @@ def test_streams_packed_when_the_tlog_goes_out_give_the_same_file_byte_for_byte(
         capped.record_later(1, sizes, lambda: [b"\xfd" + b"\x00" * 20] * 3)
     reserved = 3 * (8 + sizes[0])
     assert len(capped) == 3 * (1000 // reserved) and capped.dropped == 30 - len(capped)
-    assert len(capped.data()) == len(capped) * 29
+    assert len(capped.data()) == len(capped) * 29 == capped.buffered_bytes  # packed: counted at their size
+    # once packed (a flush), a record counts at its real size: the room it reserved beyond that is free again
+    flushed = TlogRecorder(0.0, buffer_bytes=1, max_bytes=1000)
+    for _ in range(20):
+        flushed.record_later(1, sizes, lambda: [b"\xfd" + b"\x00" * 20] * 3)
+    assert len(flushed) == 3 * ((1000 - reserved) // 87 + 1) > len(capped) and len(flushed.data()) == len(flushed) * 29
+    # a record whose frames cannot be made is left out and counted; it stops neither the recorder nor the
+    # thread that happened to pack it, and the next records are written
+    rec = TlogRecorder(0.0, buffer_bytes=1)
+    rec.record(0, b"\xfd" * 12)
+    rec.record_later(1, sizes, lambda: [][0])
+    rec.record_later(1, sizes, lambda: [b"\xfd" * 12] * 3)
+    rec.record(0, b"\xfd" * 12)
+    assert rec.dropped == 3 and "IndexError" in rec.pack_error
+    assert len(rec) == 5 and len(rec.data()) == 5 * 20
+    # a frame with a value that is not finite is packed at once: what it raises, it raises to the sender
+    nan = TlogRecorder(0.0)
+    v = Vehicle(record=nan.record, record_later=nan.record_later)
+    v.streams_to_peers = False
+    with pytest.raises(ValueError):
+        v.send_telemetry(Telemetry(1.0, 53.7, 7.2, math.nan, 100.0))
+    assert len(nan) == 0 and v.mav.seq == 0
 
 
 def test_the_layer_logs_our_uploads_only_and_a_ground_station_clear_circles(tmp_path):
@@ -373,3 +394,43 @@ def test_the_layer_logs_our_uploads_only_and_a_ground_station_clear_circles(tmp_
     finally:
         sock.close()
         layer.close()
+
+
+def test_a_layer_run_with_no_live_link_logs_the_telemetry_a_live_link_run_sends():
+    """Through the whole layer (its threads, MAVSDK, transfers), the tlog of a run with no live link, whose
+    streams are packed when the tlog goes out, holds the same telemetry frames at the same stamps as the tlog
+    of the same run with a live link, whose streams are packed and sent at once (heartbeats on the wall
+    clock differ between runs, so only the stream payloads and their stamps are compared)."""
+    from cosim.flight.pointmass import PointMassFlight
+    from cosim.mavlink.layer import MavlinkMissionLayer
+
+    streams = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_VFR_HUD,
+               M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_HOME_POSITION}
+
+    def telemetry(live):
+        model = PointMassFlight(frame=FRAME, start_time=T0, forcing=None, airspeed_mps=18.0, altitude_m=100.0,
+                                endurance_s=3600.0)
+        layer = MavlinkMissionLayer(model, FRAME, (0.0, 0.0), area_half_size_m=3000.0, start_time=T0, live=live)
+        try:
+            assert layer.vehicle.streams_to_peers == bool(live)
+            layer.set_waypoints([Waypoint(-500.0, 0.0), Waypoint(500.0, 0.0), Waypoint(500.0, 400.0)])
+            for _ in range(400):
+                layer.step()
+            layer.set_waypoints([Waypoint(0.0, 800.0)])
+            for _ in range(300):
+                layer.step()
+        finally:
+            layer.close()
+        data, out = layer.tlog.data(), []
+        k = 0
+        while k < len(data):
+            stamp, n = int.from_bytes(data[k:k + 8], "big"), data[k + 9]
+            frame = data[k + 8:k + 8 + 12 + n]
+            msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+            if msg_id in streams:
+                out.append((stamp // 1000, msg_id, frame[10:10 + n]))  # ms: a heartbeat may shift it 4 us
+            k += 8 + 12 + n
+        return out
+
+    quiet, live = telemetry(None), telemetry([f"udpin:127.0.0.1:{free_udp_port()}"])
+    assert len(quiet) > 1000 and quiet == live

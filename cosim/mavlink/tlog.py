@@ -11,8 +11,10 @@ full, so hours of telemetry (or a flood of frames from a stranger) never pile up
 Frames that only the tlog takes (the vehicle's telemetry streams when no live link is connected) can be
 recorded before they are packed (`record_later`): their stamps and sequence numbers are taken at once, their
 bytes are made when the buffer goes to the file or is read, a few thousand in one go. The file is the same
-byte for byte; a flight no one writes a tlog for (a campaign's) packs them once per buffer, warm, instead of
-one frame at a time between physics steps.
+byte for byte (below the cap: there, frames recorded for later count at their longest until packed, so a
+few more are dropped); a flight no one writes a tlog for (a campaign's) packs them once per buffer, warm,
+instead of one frame at a time between physics steps. Until packed, such a frame takes several times its
+bytes of memory (about 7 x: the buffer of 256 kB holds up to some 1.8 MB).
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ class TlogRecorder:
         self._bytes = 0
         self._count = 0
         self.dropped = 0
+        self.pack_error: str | None = None  # the last record_later whose frames could not be made
         self.buffer_bytes, self.max_bytes = buffer_bytes, max_bytes
         self._lock = threading.Lock()
 
@@ -111,15 +114,23 @@ class TlogRecorder:
                 self._flush()
 
     def _pack_later(self) -> None:
-        """Make the bytes of the buffer's frames recorded for later, in place."""
+        """Make the bytes of the buffer's frames recorded for later, in place. A record whose frames cannot be
+        made (or do not match what was reserved) is left out and counted in `dropped`, its error kept in
+        `pack_error`: packing may happen on any thread that records, and must not stop it or the next ones."""
         for i, rec in enumerate(self._buffer):
             if isinstance(rec, _Later):
-                frames = rec.make()
-                if len(frames) != len(rec.stamps):
-                    raise ValueError(f"record_later: {len(rec.stamps)} frames stamped, {len(frames)} made")
-                out = b"".join(_STAMP.pack(us) + frame for us, frame in zip(rec.stamps, frames))
-                if len(out) > rec.reserved:
-                    raise ValueError(f"record_later: frames of {len(out)} bytes, at most {rec.reserved} reserved")
+                try:
+                    frames = rec.make()
+                    if len(frames) != len(rec.stamps):
+                        raise ValueError(f"{len(rec.stamps)} frames stamped, {len(frames)} made")
+                    out = b"".join(_STAMP.pack(us) + frame for us, frame in zip(rec.stamps, frames))
+                    if len(out) > rec.reserved:
+                        raise ValueError(f"frames of {len(out)} bytes, at most {rec.reserved} reserved")
+                except Exception as exc:  # noqa: BLE001 - see the docstring
+                    self.pack_error = f"record_later: {exc!r}"
+                    self.dropped += len(rec.stamps)
+                    self._count -= len(rec.stamps)
+                    out = b""
                 self._buffered += len(out) - rec.reserved
                 self._bytes += len(out) - rec.reserved
                 self._buffer[i] = out
@@ -137,8 +148,8 @@ class TlogRecorder:
 
     @property
     def buffered_bytes(self) -> int:
-        """Bytes held in memory now (at most `buffer_bytes` plus one record; frames recorded for later at
-        their longest)."""
+        """The bytes the buffer holds now, frames recorded for later at their longest (at most `buffer_bytes`
+        plus one record)."""
         return self._buffered
 
     def __len__(self) -> int:

@@ -199,7 +199,9 @@ TELEMETRY = "telemetry"
 class Vehicle:
     def __init__(self, send: Callable[[bytes, object], None] | None = None, *, sysid: int = 1, compid: int = 1,
                  clock: Callable[[], float] = time.monotonic, on_commit=None, on_command=None, on_param=None,
-                 record: Callable[[int, bytes], None] | None = None, record_later=None, drop: Callable[[str, object], bool] | None = None,
+                 record: Callable[[int, bytes], None] | None = None,
+                 record_later: Callable[[int, list[int], Callable[[], list[bytes]]], None] | None = None,
+                 drop: Callable[[str, object], bool] | None = None,
                  params: ParamTable | dict | None = None, item_timeout_s: float = ITEM_TIMEOUT_S,
                  retries: int = RETRIES, mode_owner: bool = False, gcs_sysids=GCS_SYSIDS,
                  internal_sysid: int | None = INTERNAL_SYSID, signing_key: bytes | None = None):
@@ -427,12 +429,13 @@ class Vehicle:
         """Stream the aircraft's state: position, attitude and HUD always; status, battery, home and
         MISSION_CURRENT when `slow` (the caller decides the rates, on simulated time). When no peer takes the
         streams (`streams_to_peers` False: no live link) and the tlog can pack them later
-        (`record_later`), they are numbered and stamped now and packed when the tlog writes them out."""
+        (`record_later`), they are numbered and stamped now and packed when the tlog writes them out; a frame
+        with a value that is not finite is packed now, so that whatever it raises is raised here, as before."""
         with self.lock:
             self.telemetry = tel
             now = (self._home_fields(), self._mission_current_fields()) if slow else None  # the state of now
             if (self.streams_to_peers or self.record_later is None or self.drop is not None
-                    or self._signer is not None):
+                    or self._signer is not None or not all(map(math.isfinite, tel))):
                 for cls, args in _telemetry_messages(tel, now):
                     self._stream(cls, TELEMETRY, *args)
                 return
