@@ -77,18 +77,8 @@ class TlogRecorder:
     def record(self, direction: int, frame: bytes) -> None:
         with self._lock:
             rec_len = 8 + len(frame)
-            if self._bytes + rec_len > self.max_bytes:
-                self.dropped += 1
-                return
-            us = (self.epoch_us + int(self.t_s * 1e6)) & ~3
-            us = max(us, (self._last & ~3) + 4) | (direction & 3)
-            self._last = us
-            self._buffer.append(_STAMP.pack(us) + frame)
-            self._buffered += rec_len
-            self._bytes += rec_len
-            self._count += 1
-            if self._buffered >= self.buffer_bytes:
-                self._flush()
+            if self._room(rec_len, 1):
+                self._add(_STAMP.pack(self._stamp(direction)) + frame, rec_len, 1)
 
     def record_later(self, direction: int, max_frame_bytes: Sequence[int], make: Callable[[], list[bytes]]) -> None:
         """Record len(max_frame_bytes) frames stamped now (as `record` would stamp them one after the other)
@@ -97,21 +87,29 @@ class TlogRecorder:
         with self._lock:
             n = len(max_frame_bytes)
             reserved = 8 * n + sum(max_frame_bytes)
-            if self._bytes + reserved > self.max_bytes:
-                self.dropped += n
-                return
-            us0 = (self.epoch_us + int(self.t_s * 1e6)) & ~3
-            last, stamps = self._last, []
-            for _ in range(n):
-                last = max(us0, (last & ~3) + 4) | (direction & 3)
-                stamps.append(last)
-            self._last = last
-            self._buffer.append(_Later(stamps, make, reserved))
-            self._buffered += reserved
-            self._bytes += reserved
-            self._count += n
-            if self._buffered >= self.buffer_bytes:
-                self._flush()
+            if self._room(reserved, n):
+                self._add(_Later([self._stamp(direction) for _ in range(n)], make, reserved), reserved, n)
+
+    def _room(self, nbytes: int, frames: int) -> bool:
+        """Whether `nbytes` more fit under the cap; if not, the frames are counted as dropped."""
+        if self._bytes + nbytes > self.max_bytes:
+            self.dropped += frames
+            return False
+        return True
+
+    def _stamp(self, direction: int) -> int:
+        """The next frame's stamp: simulated time, strictly after the last stamp, the direction in bits 0-1."""
+        us = (self.epoch_us + int(self.t_s * 1e6)) & ~3
+        self._last = us = max(us, (self._last & ~3) + 4) | (direction & 3)
+        return us
+
+    def _add(self, entry, nbytes: int, frames: int) -> None:
+        self._buffer.append(entry)
+        self._buffered += nbytes
+        self._bytes += nbytes
+        self._count += frames
+        if self._buffered >= self.buffer_bytes:
+            self._flush()
 
     def _pack_later(self) -> None:
         """Make the bytes of the buffer's frames recorded for later, in place. A record whose frames cannot be

@@ -29,13 +29,13 @@ import select
 import socket
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from cosim.autopilot.params import ParamTable, static_table
-from cosim.mavlink.wire import StreamPacker, with_seq
+from cosim.mavlink.wire import StreamPacker, max_frame_bytes, with_seq
 from cosim.mission import (COMMANDS_BY_TYPE, FENCE, GLOBAL_FRAMES, MISSION, POSITION_COMMANDS, RALLY, Item,
                            FRAME_MISSION)
 
@@ -155,6 +155,8 @@ def _finite(*vals) -> bool:
 _STREAMS_FAST = (M.MAVLink_global_position_int_message, M.MAVLink_attitude_message, M.MAVLink_vfr_hud_message)
 _STREAMS_SLOW = _STREAMS_FAST + (M.MAVLink_sys_status_message, M.MAVLink_battery_status_message,
                                  M.MAVLink_home_position_message, M.MAVLink_mission_current_message)
+# the longest each stream frame can be: what the tlog reserves for a frame it packs later
+_STREAM_SIZES = {streams: [max_frame_bytes(c) for c in streams] for streams in (_STREAMS_FAST, _STREAMS_SLOW)}
 _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_GPS
             | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
 
@@ -234,7 +236,6 @@ class Vehicle:
         # whether a peer takes the telemetry streams (UdpVehicleLink: a live link); if not, they go only to
         # `record`, or to `record_later` when given
         self.streams_to_peers = True
-        self._sizes: dict[tuple, list[int]] = {}
         self.drop = drop  # drop(direction "in"/"out", msg) -> True to lose the message (tests, link models)
         self.item_timeout_s, self.retries = item_timeout_s, retries
         self.lock = threading.RLock()
@@ -444,15 +445,9 @@ class Vehicle:
             self.mav.seq = (seq0 + len(classes)) % 256
             self.stats["tx"] += len(classes)
             packer = self._packer
-            self.record_later(1, self._stream_sizes(classes), lambda: [
+            self.record_later(1, _STREAM_SIZES[classes], lambda: [
                 packer.pack_as((seq0 + i) % 256, cls, *args)
                 for i, (cls, args) in enumerate(_telemetry_messages(tel, now))])
-
-    def _stream_sizes(self, classes: tuple) -> list[int]:
-        sizes = self._sizes.get(classes)
-        if sizes is None:
-            sizes = self._sizes[classes] = [self._packer.max_frame_bytes(c) for c in classes]
-        return sizes
 
     def item_reached(self, seq: int) -> None:
         with self.lock:

@@ -61,18 +61,10 @@ class StreamPacker:
         mav.seq = (mav.seq + 1) % 256
         return frame
 
-    def max_frame_bytes(self, cls) -> int:
-        """The longest frame `cls` packs into (unsigned): header, the untrimmed payload, CRC."""
-        return 12 + self._plan(cls).unpacker.size
-
-    def _plan(self, cls) -> _Plan:
+    def pack_as(self, seq: int, cls, *args) -> bytes:
         plan = self._plans.get(cls)
         if plan is None:
             plan = self._plans[cls] = _Plan(cls)
-        return plan
-
-    def pack_as(self, seq: int, cls, *args) -> bytes:
-        plan = self._plans.get(cls) or self._plan(cls)
         if len(args) > plan.n_args:
             raise TypeError(f"{cls.__name__} takes {plan.n_args} fields, got {len(args)}")
         n = len(args)
@@ -92,6 +84,11 @@ class StreamPacker:
                             mid >> 16)
         body = head[1:] + payload
         return head[:1] + body + _CRC.pack(_crc16(body + plan.crc_extra))
+
+
+def max_frame_bytes(cls) -> int:
+    """The longest unsigned frame of message class `cls`: header, the untrimmed payload, CRC."""
+    return 12 + cls.unpacker.size
 
 
 def with_seq(frame: bytes, seq: int, signing_key: bytes | None = None) -> bytes:
@@ -120,4 +117,4 @@ def with_seq(frame: bytes, seq: int, signing_key: bytes | None = None) -> bytes:
     return bytes(out)
 
 
-__all__ = ["StreamPacker", "with_seq"]
+__all__ = ["StreamPacker", "max_frame_bytes", "with_seq"]
