@@ -148,6 +148,8 @@ def _shape(lat_deg, lon_deg) -> tuple[int, ...]:
 
 
 def _uniform(east, north, lat_deg, lon_deg):
+    if isinstance(lat_deg, float) and isinstance(lon_deg, float):  # one point (the aircraft's): no broadcast
+        return np.float64(east), np.float64(north)
     shape = _shape(lat_deg, lon_deg)
     return (np.broadcast_to(np.asarray(east, float), shape).copy()[()],
             np.broadcast_to(np.asarray(north, float), shape).copy()[()])
@@ -477,6 +479,7 @@ class ForcingSource:
         self.current = current
         self.wind = wind
         self.files = tuple(files)
+        self._last_wind10: tuple | None = None  # (time, lat, lon, east, north) of the last one-point query
 
     def __repr__(self) -> str:
         return f"ForcingSource(current={self.current.kind}, wind={self.wind.kind}, files={list(self.files)})"
@@ -521,8 +524,18 @@ class ForcingSource:
         return self.current.at(time, lat_deg, lon_deg)
 
     def wind10_at(self, time: datetime, lat_deg, lon_deg):
-        """10 m wind, the vector the air moves towards (east_mps, north_mps); NaN where not covered."""
-        return self.wind.at(time, lat_deg, lon_deg)
+        """10 m wind, the vector the air moves towards (east_mps, north_mps); NaN where not covered.
+
+        The last one-point query is remembered: a flight model asks the same time and place for the
+        aircraft's wind, the way home's and the turbulence's reference wind at each wind update."""
+        if not (isinstance(lat_deg, float) and isinstance(lon_deg, float)):
+            return self.wind.at(time, lat_deg, lon_deg)
+        last = self._last_wind10  # one tuple, read once: safe beside another thread's query
+        if last is not None and last[0] == time and last[1] == lat_deg and last[2] == lon_deg:
+            return last[3], last[4]
+        east, north = self.wind.at(time, lat_deg, lon_deg)
+        self._last_wind10 = (time, lat_deg, lon_deg, east, north)
+        return east, north
 
     def wind_at_altitude(self, time: datetime, lat_deg, lon_deg, alt_m):
         """Wind at `alt_m` above the sea: the 10 m wind scaled by the neutral log law (`log_wind_factor`)."""

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from datetime import datetime, timezone
+from datetime import datetime, timedelta, timezone
 
 import numpy as np
 import pytest
@@ -457,3 +457,33 @@ def test_the_compiled_tick_accepts_a_lattice_missions_waypoints_on_the_python_ti
     assert sum(f.reached for f in python) > 60
     assert len(compiled) == len(python) and compiled == python
     assert m_c.steady_ticks > 0.8 * len(compiled) * m_c.ticks_per_frame
+
+
+def test_a_wind_update_is_flown_by_the_compiled_tick():
+    """The wind is the world's: updating it every wind_update_s decides nothing, so the compiled tick flies
+    those ticks too (it once sent each of them through the Python objects), and the plant gets every new wind,
+    with the compiled tick and without it the same flight to the last bit."""
+    class TurningWind:  # 5 m/s turning through a full circle in 10 min: every update changes it
+        kind = "synthetic"
+
+        def at(self, time, lat_deg, lon_deg):
+            a = 2.0 * math.pi * (time - T0).total_seconds() / 600.0
+            return np.float64(5.0 * math.sin(a)), np.float64(5.0 * math.cos(a))
+
+    def flight(compiled: bool):
+        m = jsb(forcing=ForcingSource(ConstantVector(0.0, 0.0), TurningWind()), estimator="truth")
+        m.compiled_tick = compiled
+        m.set_waypoints([Waypoint(0.0, 30_000.0)])
+        frames = fly(m, 600.0)
+        return frames, m
+
+    compiled, m = flight(True)
+    python, m_py = flight(False)
+    assert compiled == python and len(compiled) == 1200
+    updates = int(600.0 / m.wind_update_s)
+    ticks = len(compiled) * m.ticks_per_frame
+    assert ticks - m.steady_ticks < 10 < updates  # before: at least one Python tick per update
+    t_last = m.wind_update_s * math.floor(m.t_s / m.wind_update_s - 1e-9)
+    e10, n10 = TurningWind().at(T0 + timedelta(seconds=t_last), 0.0, 0.0)
+    k = float(log_wind_factor(m.plant.state().alt_m))
+    assert m.plant.wind_en == pytest.approx((e10 * k, n10 * k), abs=0.05)  # the newest wind reached the plant

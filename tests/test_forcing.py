@@ -151,6 +151,38 @@ def test_steady_synthetic_wind_from_west_blows_east():
     assert east == pytest.approx(6.0, abs=1e-12) and abs(north) < 1e-9
 
 
+def test_the_last_one_point_wind_is_remembered_and_never_stale():
+    """A flight model asks one point three times per wind update (aircraft, way home, turbulence): the
+    field is evaluated once, a new time or place is evaluated afresh, and the one-point answer is the
+    array path's value to the last bit."""
+    cfg = {"synthetic": {"wind_speed_mps": 8.0, "wind_speed_swing_mps": 3.0, "wind_from_deg": 240.0,
+                         "wind_veer_deg": 30.0, "wind_period_h": 2.0}}
+    src = forcing.build(scenario(cfg))
+    field = src.wind
+    calls = []
+
+    class Counting:
+        kind = field.kind
+
+        def at(self, time, lat_deg, lon_deg):
+            calls.append((time, lat_deg, lon_deg))
+            return field.at(time, lat_deg, lon_deg)
+
+    src.wind = Counting()
+    t1 = T0 + timedelta(minutes=20)
+    a = src.wind10_at(t1, LAT, LON)
+    assert src.wind10_at(t1, LAT, LON) == a and src.wind_at_altitude(t1, LAT, LON, 100.0) is not None
+    assert len(calls) == 1
+    b = src.wind10_at(t1 + timedelta(seconds=5), LAT, LON)
+    c = src.wind10_at(t1 + timedelta(seconds=5), LAT + 0.01, LON)
+    assert len(calls) == 3 and b != a
+    arrays = src.wind10_at(t1, np.array([LAT, LAT]), np.array([LON, LON]))  # arrays: never remembered
+    assert len(calls) == 4 and arrays[0].shape == (2,)
+    assert (float(arrays[0][0]), float(arrays[1][0])) == (float(a[0]), float(a[1]))
+    zero_d = field.at(t1 + timedelta(seconds=5), np.float64(LAT + 0.01), np.float64(LON))  # the broadcast path
+    assert (float(zero_d[0]), float(zero_d[1])) == (float(c[0]), float(c[1]))
+
+
 def test_constant_forcing_and_array_positions():
     cfg = {"current": "constant", "wind": "constant",
            "constant": {"current_east_mps": 0.3, "current_north_mps": -0.2, "wind_speed_mps": 9.0,

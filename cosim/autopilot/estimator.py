@@ -56,7 +56,7 @@ from cosim.jit import jit
 
 G = 9.80665
 STEADY_RTOL = 1e-9  # relative change of P between fixes below which the gain is frozen
-NOISE_BLOCK = 4096
+NOISE_BLOCK = 32768  # about 5 min of flight (8 per tick, 6 per fix); a refill is a Python tick
 
 
 @jit()

@@ -2,16 +2,18 @@
 
 Each guidance tick (guidance_hz, 10 Hz as ArduPlane's navigation and TECS) runs, in this order:
 
-    health    the plant's health sample -> the commander (sea impact, stall/spin, non-finite state)
     wind      every wind_update_s: the forcing's wind at the aircraft -> the plant; the way home is re-planned
               (energy.plan_return: wind triangle along the home track, best-range airspeed, climb)
+    health    the plant's health sample -> the commander (sea impact, stall/spin, non-finite state)
     commander failsafes and ends: energy reserve / area RTL, cannot return, returned home, time limit
     estimator the estimate the autopilot flies on (truth or the GPS/IMU Kalman filter)
     autopilot navigator -> L1 + TECS -> attitude setpoint (throttle 0 with the motor stopped)
     plant     holds the setpoint for one tick (JSBSim: physics_hz / guidance_hz steps; point mass: integrated)
     battery   trapezoid of the electrical power over the tick, never below zero; at zero the motor stops
 
-A tick where nothing is decided (most of them) runs the health, commander, estimator and autopilot steps above
+The wind comes first because it is the world's, not the aircraft's: it changes whatever the aircraft's health,
+and a wind update alone leaves the tick one where nothing is decided. A tick where nothing is decided (most of
+them, the wind updates' included) runs the health, commander, estimator and autopilot steps above
 as one compiled call (cosim.autopilot.step, parameters from `_steady_setup`); any other tick runs through
 the Python objects, which make every decision. Both fly the same flight to the last bit (`compiled_tick`).
 
@@ -464,18 +466,20 @@ class FlyingModel(ABC):
         steady = self._steady_setup()
         last_steady = False
         for _ in range(self.ticks_per_frame):
+            if s.t_s >= self._next_wind_s:  # the weather first: a compiled tick can then fly this tick too
+                self._next_wind_s += self.wind_update_s
+                lat, lon = plant.latlon()
+                we, wn = self._wind(lat, lon, s.alt_m)
+                plant.set_wind(we, wn, lat, lon)
+                self._plan_return(lat, lon)
+                if steady is not None:
+                    steady = self._steady_setup()  # the new way home and the next wind time
             last_steady = steady is not None and self._steady_tick(s, steady)
             if not last_steady:
                 alt, wet, alpha, p_rate, finite = plant.health()
                 if cmd.health_of(alt, wet, alpha, p_rate, finite, dt) is not None:
                     self._ended(s)
                     return None
-                if s.t_s >= self._next_wind_s:
-                    self._next_wind_s += self.wind_update_s
-                    lat, lon = plant.latlon()
-                    we, wn = self._wind(lat, lon, s.alt_m)
-                    plant.set_wind(we, wn, lat, lon)
-                    self._plan_return(lat, lon)
                 ap.failsafes(s, self.energy_left_wh, self.return_plan, self.reserve_margin)
                 if s.t_s >= self.max_flight_s and not cmd.ended:
                     cmd.fail(f"time limit: {self.max_flight_s / 3600.0:.1f} h of simulated flight",
