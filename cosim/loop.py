@@ -14,8 +14,11 @@ home.
 
 from __future__ import annotations
 
+import gc
 import math
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -208,8 +211,9 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         model = MavlinkMissionLayer(model, instance.frame, home, airspeed_mps=sc.uav.airspeed_mps,
                                     start_time=sc.start_time, live=live, mavlink_key=mavlink_key, **where)
     try:
-        out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer,
-                   mission, watch)
+        with _collector_spares_setup():
+            out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer,
+                       mission, watch)
     except BaseException:
         if layered:
             try:
@@ -220,6 +224,40 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     if layered:
         model.close()
     return out
+
+
+_GC_LOCK = threading.Lock()
+_gc_flights = 0  # flights in progress in this process (campaign workers may fly several on threads)
+_gc_frozen_by_us = False
+
+
+@contextmanager
+def _collector_spares_setup():
+    """For the length of a flight, Python's cyclic garbage collector looks only at the objects made since it
+    started (`gc.freeze`; `gc.unfreeze` after the last flight in progress ends, so everything is collectable
+    again and nothing leaks from run to run).
+
+    A full collection walks every tracked object: after the imports, OpenDrift and the drift, 180,000 to
+    400,000 of them, 0.1-0.35 s a time. A `cosim run paper-20km --flight jsbsim` made eight such collections
+    (0.67 s of its 13.7 s), and in one process the MAVLink path's per-frame objects brought one into about
+    every second flight of the benchmark's (0.35 s of a 5 s flight), none of it the flight's own work.
+    Nothing changes but when memory is reclaimed: objects freed by reference counting go at once as before,
+    and the few cyclic ones that existed before the flight wait for its end. If someone else froze objects
+    already (`gc.get_freeze_count()` not zero), their freeze is left alone and nothing is done."""
+    global _gc_flights, _gc_frozen_by_us
+    with _GC_LOCK:
+        if _gc_flights == 0 and gc.get_freeze_count() == 0:
+            gc.freeze()
+            _gc_frozen_by_us = True
+        _gc_flights += 1
+    try:
+        yield
+    finally:
+        with _GC_LOCK:
+            _gc_flights -= 1
+            if _gc_flights == 0 and _gc_frozen_by_us:
+                gc.unfreeze()
+                _gc_frozen_by_us = False
 
 
 def _mission_model(flight: str, sc: Scenario, instance: _drift.Instance, mission: FileMission):

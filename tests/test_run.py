@@ -115,3 +115,54 @@ def test_a_sensor_that_clears_too_much_breaks_the_bound(monkeypatch):
     monkeypatch.setattr(Belief, "observe", greedy)
     m = loop.run(sc, instance=inst, drift_result=cloud).metrics
     assert m.belief_pos > m.search_bound + 0.02
+
+
+def test_a_flight_spares_the_setup_from_the_garbage_collector_and_gives_everything_back():
+    """During a flight the cyclic collector skips the objects that existed when it started (gc.freeze: a full
+    collection walks 200,000-400,000 objects); after the flight, and after one that raised, nothing stays
+    frozen; a caller's own freeze is left as it was."""
+    import gc
+    import threading
+
+    sc = make_scenario(uav={"endurance_s": 300.0})
+    seen = []
+    loop.run(sc, seed=2, watch=lambda frame, model: seen.append(gc.get_freeze_count()))
+    assert seen and min(seen) > 10_000 and gc.get_freeze_count() == 0
+
+    def boom(frame, model):
+        raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError, match="stop"):
+        loop.run(sc, seed=2, watch=boom)
+    assert gc.get_freeze_count() == 0
+
+    # two flights at once on threads (a campaign worker's): frozen until the last ends
+    gate, counts = threading.Barrier(2), []
+
+    def both(frame, model):
+        counts.append(gc.get_freeze_count())
+    errors = []
+
+    def fly():
+        try:
+            gate.wait(timeout=60)
+            loop.run(sc, seed=2, watch=both)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+    threads = [threading.Thread(target=fly) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and counts and min(counts) > 0 and gc.get_freeze_count() == 0
+
+    gc.freeze()  # the caller's own
+    try:
+        mine = gc.get_freeze_count()
+        seen.clear()
+        loop.run(sc, seed=2, watch=lambda frame, model: seen.append(gc.get_freeze_count()))
+        # never more (nothing of ours frozen beside it) and not given back (a frozen object freed by reference
+        # counting leaves the count, so it may only fall)
+        assert max(seen) <= mine and gc.get_freeze_count() > 0.9 * mine
+    finally:
+        gc.unfreeze()
