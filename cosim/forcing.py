@@ -479,7 +479,7 @@ class ForcingSource:
         self.current = current
         self.wind = wind
         self.files = tuple(files)
-        self._last_wind10: tuple | None = None  # (time, lat, lon, east, north) of the last one-point query
+        self._last_wind10: tuple | None = None  # (time, lat, lon, east, north, field) of the last one-point query
 
     def __repr__(self) -> str:
         return f"ForcingSource(current={self.current.kind}, wind={self.wind.kind}, files={list(self.files)})"
@@ -530,11 +530,12 @@ class ForcingSource:
         aircraft's wind, the way home's and the turbulence's reference wind at each wind update."""
         if not (isinstance(lat_deg, float) and isinstance(lon_deg, float)):
             return self.wind.at(time, lat_deg, lon_deg)
-        last = self._last_wind10  # one tuple, read once: safe beside another thread's query
-        if last is not None and last[0] == time and last[1] == lat_deg and last[2] == lon_deg:
+        last, field = self._last_wind10, self.wind  # one tuple, read once: safe beside another thread's query
+        if (last is not None and last[5] is field and last[0] == time and last[1] == lat_deg
+                and last[2] == lon_deg):
             return last[3], last[4]
-        east, north = self.wind.at(time, lat_deg, lon_deg)
-        self._last_wind10 = (time, lat_deg, lon_deg, east, north)
+        east, north = field.at(time, lat_deg, lon_deg)
+        self._last_wind10 = (time, lat_deg, lon_deg, east, north, field)
         return east, north
 
     def wind_at_altitude(self, time: datetime, lat_deg, lon_deg, alt_m):

@@ -18,7 +18,6 @@ import gc
 import math
 import threading
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -190,6 +189,7 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
     plan_obj = None if mission is not None else make_planner(scenario, planner)
     instance = instance or _drift.make_instance(scenario, seed)
     result = drift_result or _drift.drift(instance)
+    _spare_the_long_lived()  # (once per process; OpenDrift and the landmask are loaded by now)
     # The run's wall time starts here: the landmask load (once per process) and the drift have their own.
     wall0 = time.perf_counter()
 
@@ -211,9 +211,8 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
         model = MavlinkMissionLayer(model, instance.frame, home, airspeed_mps=sc.uav.airspeed_mps,
                                     start_time=sc.start_time, live=live, mavlink_key=mavlink_key, **where)
     try:
-        with _collector_spares_setup():
-            out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer,
-                       mission, watch)
+        out = _fly(sc, instance, result, planner, flight, plan_obj, model, grid, home, flying, wall0, pacer,
+                   mission, watch)
     except BaseException:
         if layered:
             try:
@@ -227,37 +226,29 @@ def run(scenario: Scenario, planner: str | None = None, flight: str | None = Non
 
 
 _GC_LOCK = threading.Lock()
-_gc_flights = 0  # flights in progress in this process (campaign workers may fly several on threads)
-_gc_frozen_by_us = False
+_gc_spared = False  # whether this process's long-lived objects are frozen already
 
 
-@contextmanager
-def _collector_spares_setup():
-    """For the length of a flight, Python's cyclic garbage collector looks only at the objects made since it
-    started (`gc.freeze`; `gc.unfreeze` after the last flight in progress ends, so everything is collectable
-    again and nothing leaks from run to run).
+def _spare_the_long_lived() -> None:
+    """Once per process, before its first flight: collect, then move every object alive (the imports,
+    OpenDrift, numba's and JSBSim's modules, the landmask, the caches: 200,000-400,000 of them) out of the
+    cyclic garbage collector's reach (`gc.freeze`), so that a full collection walks only what came after.
 
-    A full collection walks every tracked object: after the imports, OpenDrift and the drift, 180,000 to
-    400,000 of them, 0.1-0.35 s a time. A `cosim run paper-20km --flight jsbsim` made eight such collections
-    (0.67 s of its 13.7 s), and in one process the MAVLink path's per-frame objects brought one into about
-    every second flight of the benchmark's (0.35 s of a 5 s flight), none of it the flight's own work.
-    Nothing changes but when memory is reclaimed: objects freed by reference counting go at once as before,
-    and the few cyclic ones that existed before the flight wait for its end. If someone else froze objects
-    already (`gc.get_freeze_count()` not zero), their freeze is left alone and nothing is done."""
-    global _gc_flights, _gc_frozen_by_us
+    A full collection over all of them took 0.1-0.35 s: a `cosim run paper-20km --flight jsbsim` made eight
+    (0.67 s of its 13.7 s), and in one process about every second MAVLink flight of the benchmark had one
+    (0.35 s of a 5 s flight). Those objects live as long as the process anyway. The collection before the
+    freeze frees whatever cyclic garbage there is, so none is kept: the flights' own objects (a model and its
+    plant point at each other) stay collectable as before, and memory does not grow from run to run. If
+    someone else froze objects already (`gc.get_freeze_count()` not zero), their choice stands and nothing
+    is done."""
+    global _gc_spared
     with _GC_LOCK:
-        if _gc_flights == 0 and gc.get_freeze_count() == 0:
+        if _gc_spared:
+            return
+        _gc_spared = True
+        if gc.get_freeze_count() == 0:
+            gc.collect()
             gc.freeze()
-            _gc_frozen_by_us = True
-        _gc_flights += 1
-    try:
-        yield
-    finally:
-        with _GC_LOCK:
-            _gc_flights -= 1
-            if _gc_flights == 0 and _gc_frozen_by_us:
-                gc.unfreeze()
-                _gc_frozen_by_us = False
 
 
 def _mission_model(flight: str, sc: Scenario, instance: _drift.Instance, mission: FileMission):

@@ -178,8 +178,10 @@ def test_the_last_one_point_wind_is_remembered_and_never_stale():
     assert len(calls) == 3 and b != a
     arrays = src.wind10_at(t1, np.array([LAT, LAT]), np.array([LON, LON]))  # arrays: never remembered
     assert len(calls) == 4 and arrays[0].shape == (2,)
+    src.wind = forcing.ConstantVector(1.0, 2.0)  # another field answers the same point afresh
+    assert src.wind10_at(t1 + timedelta(seconds=5), LAT + 0.01, LON) == (1.0, 2.0)
     assert (float(arrays[0][0]), float(arrays[1][0])) == (float(a[0]), float(a[1]))
-    zero_d = field.at(t1 + timedelta(seconds=5), np.float64(LAT + 0.01), np.float64(LON))  # the broadcast path
+    zero_d = field.at(t1 + timedelta(seconds=5), np.array(LAT + 0.01), np.array(LON))  # 0-d: numpy's broadcast
     assert (float(zero_d[0]), float(zero_d[1])) == (float(c[0]), float(c[1]))
 
 

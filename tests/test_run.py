@@ -117,52 +117,39 @@ def test_a_sensor_that_clears_too_much_breaks_the_bound(monkeypatch):
     assert m.belief_pos > m.search_bound + 0.02
 
 
-def test_a_flight_spares_the_setup_from_the_garbage_collector_and_gives_everything_back():
-    """During a flight the cyclic collector skips the objects that existed when it started (gc.freeze: a full
-    collection walks 200,000-400,000 objects); after the flight, and after one that raised, nothing stays
-    frozen; a caller's own freeze is left as it was."""
+def test_the_long_lived_objects_are_spared_from_the_collector_and_the_flights_stay_collectable(monkeypatch):
+    """Before its first flight the process collects and then freezes what is alive (gc.freeze: a full
+    collection walked 200,000-400,000 objects); each flight's own objects, a model and its plant pointing at
+    each other among them, are collected as before, even while a later flight runs, and the frozen set does
+    not grow from run to run. A caller who froze objects first keeps exactly that."""
     import gc
-    import threading
+    import weakref
 
-    sc = make_scenario(uav={"endurance_s": 300.0})
-    seen = []
-    loop.run(sc, seed=2, watch=lambda frame, model: seen.append(gc.get_freeze_count()))
-    assert seen and min(seen) > 10_000 and gc.get_freeze_count() == 0
+    gc.unfreeze()  # this test process may have flown already: start as a fresh one
+    monkeypatch.setattr(loop, "_gc_spared", False)
+    sc = make_scenario(uav={"endurance_s": 300.0}, search={"flight": "pointmass"})
+    models = []
+    loop.run(sc, seed=2, mavlink=False, watch=lambda frame, model: models or models.append(weakref.ref(model)))
+    frozen = gc.get_freeze_count()
+    assert frozen > 10_000 and models
+    dead_during_next = []
 
-    def boom(frame, model):
-        raise RuntimeError("stop")
+    def next_flight(frame, model):
+        if not dead_during_next:
+            gc.collect()
+            dead_during_next.append(models[0]() is None)
+    loop.run(sc, seed=3, mavlink=False, watch=next_flight)
+    assert dead_during_next == [True]  # the first flight's model was freed while the second flew
+    assert gc.get_freeze_count() <= frozen  # nothing more frozen: frozen objects only ever leave
 
-    with pytest.raises(RuntimeError, match="stop"):
-        loop.run(sc, seed=2, watch=boom)
-    assert gc.get_freeze_count() == 0
-
-    # two flights at once on threads (a campaign worker's): frozen until the last ends
-    gate, counts = threading.Barrier(2), []
-
-    def both(frame, model):
-        counts.append(gc.get_freeze_count())
-    errors = []
-
-    def fly():
-        try:
-            gate.wait(timeout=60)
-            loop.run(sc, seed=2, watch=both)
-        except Exception as exc:  # noqa: BLE001 - reported below
-            errors.append(exc)
-    threads = [threading.Thread(target=fly) for _ in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert not errors and counts and min(counts) > 0 and gc.get_freeze_count() == 0
-
-    gc.freeze()  # the caller's own
+    gc.unfreeze()
+    monkeypatch.setattr(loop, "_gc_spared", False)
+    keep = [object() for _ in range(10)]
+    gc.freeze()  # the caller's own choice
     try:
         mine = gc.get_freeze_count()
-        seen.clear()
-        loop.run(sc, seed=2, watch=lambda frame, model: seen.append(gc.get_freeze_count()))
-        # never more (nothing of ours frozen beside it) and not given back (a frozen object freed by reference
-        # counting leaves the count, so it may only fall)
-        assert max(seen) <= mine and gc.get_freeze_count() > 0.9 * mine
+        loop.run(sc, seed=2, mavlink=False)
+        assert 0 < gc.get_freeze_count() <= mine  # not unfrozen, nothing of ours added
     finally:
         gc.unfreeze()
+        del keep

@@ -5,9 +5,9 @@ navigator stays on its leg (or circle), the estimator dead-reckons (and, at the 
 converged gain), and L1 + TECS turn the estimate into an attitude setpoint. `steady_tick` does exactly that in
 one numba call. It first checks that the tick is such a tick; when it is not (a health sample off nominal, a
 failsafe or an end condition to decide, a waypoint reached, a fix the gain has not converged for, a noise
-block to refill, the time limit due; the wind update FlyingModel makes before the tick) it returns
-STEADY_NO with every state as it was (the navigator's test needs the tick's estimate, so the estimator's
-dead reckoning is moved back) and the flight model runs the tick through the Python objects, which own every decision: the commander its modes
+block to refill, the time limit due) it returns STEADY_NO with every state as it was (the navigator's test
+needs the tick's estimate, so the estimator's dead reckoning is moved back) and the flight model runs the
+tick through the Python objects, which own every decision: the commander its modes
 and ends, the navigator its mission, the estimator its filter. The compiled tick decides nothing; it only
 recognises the ticks where nothing is to be decided and computes what the Python tick would compute there:
 
@@ -71,7 +71,8 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc,
     if (not finite or wet or h_alt <= 0.0 or not (ALPHA_MIN_RAD <= alpha <= ALPHA_MAX_RAD)
             or abs(p_rate) > ROLL_RATE_MAX_RPS or timers_running):
         return no
-    if t_s >= sp[S_T_END_S]:  # the time limit, or a wind update FlyingModel has not made, is due
+    if t_s >= sp[S_T_END_S]:  # the time limit, or a wind update FlyingModel has not made (it makes them
+        # before the tick), is due
         return no
     # failsafes and ends
     home_e, home_n, accept = sp[S_HOME_E], sp[S_HOME_N], sp[S_ACCEPT]
