@@ -144,7 +144,6 @@ def test_the_long_lived_objects_are_spared_from_the_collector_and_the_flights_st
 
     gc.unfreeze()
     monkeypatch.setattr(loop, "_gc_spared", False)
-    keep = [object() for _ in range(10)]
     gc.freeze()  # the caller's own choice
     try:
         mine = gc.get_freeze_count()
@@ -152,4 +151,3 @@ def test_the_long_lived_objects_are_spared_from_the_collector_and_the_flights_st
         assert 0 < gc.get_freeze_count() <= mine  # not unfrozen, nothing of ours added
     finally:
         gc.unfreeze()
-        del keep

@@ -71,8 +71,7 @@ def steady_tick(sp, g, gp, tecs_p, est_out, z, bias, sig, x, u_prev, u_sum, acc,
     if (not finite or wet or h_alt <= 0.0 or not (ALPHA_MIN_RAD <= alpha <= ALPHA_MAX_RAD)
             or abs(p_rate) > ROLL_RATE_MAX_RPS or timers_running):
         return no
-    if t_s >= sp[S_T_END_S]:  # the time limit, or a wind update FlyingModel has not made (it makes them
-        # before the tick), is due
+    if t_s >= sp[S_T_END_S]:  # the time limit is due
         return no
     # failsafes and ends
     home_e, home_n, accept = sp[S_HOME_E], sp[S_HOME_N], sp[S_ACCEPT]

@@ -423,7 +423,7 @@ class FlyingModel(ABC):
         self._steady_kalman = kalman
         self._steady_arrays = (p, ap._g, ap._guide_p, ap._tecs_arr, self._est_out) + est_arrays
         p[_step.S_DT_S] = self.dt_tick_s
-        p[_step.S_T_END_S] = min(self._next_wind_s, self.max_flight_s)
+        p[_step.S_T_END_S] = self.max_flight_s  # (a wind update is made before the tick: never due in it)
         p[_step.S_BANK_LIM] = ap.limits.bank_max_rad
         return float(sp.alt_m), v_sp
 
